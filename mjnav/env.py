@@ -162,7 +162,9 @@ class CoopNavEnv(ParallelEnv):
             if all_arrived:
                 r += cfg.reward_team
             rewards[agent] = float(r)
-        truncated = not all_arrived and self._steps >= cfg.max_steps
+        # A backend reports a physics fault in its info; the episode cannot go on.
+        fault = any(e.get("physics_error") for e in extra)
+        truncated = not all_arrived and (fault or self._steps >= cfg.max_steps)
         terminations = dict.fromkeys(self.possible_agents, all_arrived)
         truncations = dict.fromkeys(self.possible_agents, truncated)
         observations = self._observations()

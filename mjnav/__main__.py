@@ -1,0 +1,5 @@
+import sys
+
+from mjnav.cli import main
+
+sys.exit(main())
