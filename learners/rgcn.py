@@ -1,0 +1,207 @@
+"""Dense, batched relational graph convolution (R-GCN) with basis decomposition.
+
+The view graphs of mjnav are small and fixed (49 nodes, up to 14 relations), so the
+layer works on dense adjacency ``A`` of shape (batch, relations, nodes, nodes) instead
+of edge lists: one batched matmul per layer replaces PyG's per-relation scatter. ``A``
+may be a float mask (e.g. the straight-through keep/drop mask of an abstractor), and
+gradients flow through it, the degree normalisation included.
+
+Convention (as in ``mjnav.graph``): ``A[b, r, i, j] = 1`` when j ∈ N_i^r, i.e. node i
+aggregates from node j under relation r (PyG edge j → i).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import torch
+from torch import Tensor, nn
+
+ACTIVATIONS: dict[str, Callable[[Tensor], Tensor]] = {
+    "relu": torch.relu,
+    "tanh": torch.tanh,
+    "elu": nn.functional.elu,
+}
+
+
+def normalize_adjacency(adjacency: Tensor) -> Tensor:
+    """Row-normalise each relation: ``Â[..., r, i, j] = A[..., r, i, j] / c_{i,r}``.
+
+    ``c_{i,r} = Σ_j A[..., r, i, j]`` counts the neighbours that survive any mask; a node
+    with none keeps a zero row (the clamp only avoids 0/0).
+    """
+    degree = adjacency.sum(dim=-1, keepdim=True).clamp_min(1.0)
+    return adjacency / degree
+
+
+def prepare_adjacency(adjacency: Tensor) -> Tensor:
+    """``normalize_adjacency`` laid out relation-last: (..., R, N, N) → (..., N, N, R).
+
+    Relation-last makes the basis mixing one plain matmul and lets the neighbour sum
+    read the mixed adjacency as (..., N, N·B) without any copy; a stack pays the
+    one permute for all its layers.
+    """
+    return normalize_adjacency(adjacency).movedim(-3, -1).contiguous()
+
+
+class RGCNLayer(nn.Module):
+    r"""One R-GCN layer (Schlichtkrull et al. 2018) on dense batched adjacency.
+
+    .. math::
+        h'_i = \sigma\Big(\sum_{r} \sum_{j \in N_i^r} \frac{1}{c_{i,r}} W_r h_j
+               + W_0 h_i + b\Big), \qquad
+        W_r = \sum_{k=1}^{B} a_{rk} V_k, \qquad c_{i,r} = |N_i^r|.
+
+    Computed as ``Σ_j Σ_k M[i, j, k] (H V_k)[j]`` with ``M[..., k] = Σ_r a_rk Â_r``: the
+    normalised adjacency is mixed through the basis coefficients (one matmul, B·R·N²),
+    H is multiplied by all bases at once, and the double sum over (j, k) is one batched
+    matmul of (N, N·B) by (N·B, out). No per-relation weight W_r is ever formed and
+    nothing is copied on the way.
+
+    Parameters follow PyG's ``RGCNConv`` (so weights can be copied across): ``bases``
+    (B, in, out) = V_k acting as ``h @ V_k``, ``comp`` (R, B) = a_rk, ``root`` (in, out)
+    = W_0, ``bias`` (out,).
+
+    Args:
+        in_channels: node feature size d_in.
+        out_channels: node feature size d_out.
+        num_relations: R, the relation axis of the adjacency.
+        num_bases: B, number of basis matrices (1 ≤ B; B = R is as expressive as full W_r).
+        bias: add a learnt bias b (the paper's formula has none; PyG's default has one).
+        activation: σ, one of ``ACTIVATIONS`` or None for the identity.
+    """
+
+    def __init__(
+        self,
+        in_channels: int,
+        out_channels: int,
+        num_relations: int,
+        num_bases: int,
+        bias: bool = True,
+        activation: str | None = "relu",
+    ):
+        super().__init__()
+        for name, value in (
+            ("in_channels", in_channels),
+            ("out_channels", out_channels),
+            ("num_relations", num_relations),
+            ("num_bases", num_bases),
+        ):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name}={value!r} is invalid: expected a positive integer")
+        if activation is not None and activation not in ACTIVATIONS:
+            raise ValueError(
+                f"activation={activation!r} is unknown: expected None or one of {sorted(ACTIVATIONS)}"
+            )
+        self.in_channels = in_channels
+        self.out_channels = out_channels
+        self.num_relations = num_relations
+        self.num_bases = num_bases
+        self.activation = activation
+        self.bases = nn.Parameter(torch.empty(num_bases, in_channels, out_channels))
+        self.comp = nn.Parameter(torch.empty(num_relations, num_bases))
+        self.root = nn.Parameter(torch.empty(in_channels, out_channels))
+        self.bias = nn.Parameter(torch.empty(out_channels)) if bias else None
+        self.reset_parameters()
+
+    def reset_parameters(self) -> None:
+        """Glorot-uniform bases, coefficients and root weight, zero bias (as PyG)."""
+        for weight in (self.bases, self.comp, self.root):
+            fan_in, fan_out = weight.shape[-2], weight.shape[-1]
+            bound = math.sqrt(6.0 / (fan_in + fan_out))
+            nn.init.uniform_(weight, -bound, bound)
+        if self.bias is not None:
+            nn.init.zeros_(self.bias)
+
+    def relation_weights(self) -> Tensor:
+        """W_r = Σ_k a_rk V_k, shape (R, in, out) (acting as ``h @ W_r``)."""
+        return (self.comp @ self.bases.flatten(1)).view(
+            self.num_relations, self.in_channels, self.out_channels
+        )
+
+    def forward(self, h: Tensor, adjacency: Tensor) -> Tensor:
+        """h (batch, N, in), adjacency (batch, R, N, N) or shared (R, N, N) → (batch, N, out)."""
+        return self.propagate(h, prepare_adjacency(adjacency))
+
+    def propagate(self, h: Tensor, prepared: Tensor) -> Tensor:
+        """The layer on an adjacency already passed through ``prepare_adjacency``."""
+        n, r = prepared.shape[-2], prepared.shape[-1]
+        if r != self.num_relations or h.shape[-1] != self.in_channels or h.shape[-2] != n:
+            raise ValueError(
+                f"expected h (..., {n}, {self.in_channels}) and prepared adjacency (..., N, N, "
+                f"{self.num_relations}); got h {tuple(h.shape)}, adjacency {tuple(prepared.shape)}"
+            )
+        mixed = (prepared @ self.comp).flatten(-2)  # (..., N, N·B), index (j, k)
+        projected = (h @ self.bases.transpose(0, 1).flatten(1)).unflatten(
+            -1, (-1, self.out_channels)
+        )
+        out = mixed @ projected.flatten(-3, -2) + h @ self.root  # projected: (..., N·B, out)
+        if self.bias is not None:
+            out = out + self.bias
+        return out if self.activation is None else ACTIVATIONS[self.activation](out)
+
+    def extra_repr(self) -> str:
+        return (
+            f"{self.in_channels}, {self.out_channels}, num_relations={self.num_relations}, "
+            f"num_bases={self.num_bases}, bias={self.bias is not None}, "
+            f"activation={self.activation}"
+        )
+
+
+class RGCN(nn.Module):
+    """A stack of ``RGCNLayer``: in → hidden → … → out, σ between layers.
+
+    The adjacency is normalised once for the whole stack (it is the same at every layer).
+
+    Args:
+        in_channels: input node feature size.
+        hidden_channels: size of every intermediate layer.
+        num_relations: R.
+        num_layers: depth (the paper uses 8).
+        num_bases: B of every layer.
+        out_channels: size of the last layer; default ``hidden_channels``.
+        activation: σ of every layer.
+        final_activation: apply σ after the last layer too (False gives raw outputs,
+            e.g. autoencoder latents).
+    """
+
+    def __init__(
+        self,
+        in_channels: int,
+        hidden_channels: int,
+        num_relations: int,
+        num_layers: int = 8,
+        num_bases: int = 4,
+        out_channels: int | None = None,
+        activation: str | None = "relu",
+        final_activation: bool = True,
+    ):
+        super().__init__()
+        if isinstance(num_layers, bool) or not isinstance(num_layers, int) or num_layers < 1:
+            raise ValueError(f"num_layers={num_layers!r} is invalid: expected a positive integer")
+        out = hidden_channels if out_channels is None else out_channels
+        sizes = [in_channels] + [hidden_channels] * (num_layers - 1) + [out]
+        self.layers = nn.ModuleList(
+            RGCNLayer(
+                sizes[k],
+                sizes[k + 1],
+                num_relations,
+                num_bases,
+                activation=activation if (k < num_layers - 1 or final_activation) else None,
+            )
+            for k in range(num_layers)
+        )
+        self.in_channels, self.out_channels = in_channels, out
+        self.num_relations = num_relations
+
+    def reset_parameters(self) -> None:
+        for layer in self.layers:
+            layer.reset_parameters()
+
+    def forward(self, h: Tensor, adjacency: Tensor) -> Tensor:
+        """h (batch, N, in), adjacency (batch, R, N, N) or shared (R, N, N) → (batch, N, out)."""
+        prepared = prepare_adjacency(adjacency)
+        for layer in self.layers:
+            h = layer.propagate(h, prepared)
+        return h
