@@ -43,7 +43,7 @@ def parallel_env(
         render_mode: None or ``"rgb_array"``.
     """
     if backend not in BACKENDS:
-        raise ValueError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
+        raise ConfigError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
     base = {} if config is None else {k: getattr(config, k) for k in config.__dataclass_fields__}
     cfg = NavConfig.from_dict({**base, **overrides})
     from mjnav.grid_backend import GridBackend

@@ -92,11 +92,8 @@ class CoopNavEnv(ParallelEnv):
             layout_seq, channel_seq = np.random.SeedSequence(seed).spawn(2)
             self._layout_rng = np.random.default_rng(layout_seq)
             self._channel_rng = np.random.default_rng(channel_seq)
-        options = options or {}
-        unknown = set(options) - {"layout"}
-        if unknown:
-            raise ValueError(f"unknown reset options {sorted(unknown)}; expected 'layout'")
-        self.layout = self._draw_layout(options.get("layout"))
+        # Other option keys are ignored, as PettingZoo's API test expects.
+        self.layout = self._draw_layout((options or {}).get("layout"))
         cfg = self.config
         self.agents = list(self.possible_agents)
         self._positions: list[Cell] = list(self.layout.starts)
