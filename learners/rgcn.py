@@ -106,11 +106,20 @@ class RGCNLayer(nn.Module):
         self.reset_parameters()
 
     def reset_parameters(self) -> None:
-        """Glorot-uniform bases, coefficients and root weight, zero bias (as PyG)."""
-        for weight in (self.bases, self.comp, self.root):
+        """Glorot-uniform bases and root weight, zero bias; small basis coefficients.
+
+        PyG draws ``comp`` Glorot too, which makes Σ_r W_r grow with R: the relations'
+        neighbour means are strongly correlated, so their terms add up and a deep stack
+        on 14 relations doubles its activations at every layer. Drawing a_rk with
+        variance 1 / (R·B) keeps Σ_r W_r at the scale of one basis, so node states keep
+        their scale through the paper's 8 layers.
+        """
+        for weight in (self.bases, self.root):
             fan_in, fan_out = weight.shape[-2], weight.shape[-1]
             bound = math.sqrt(6.0 / (fan_in + fan_out))
             nn.init.uniform_(weight, -bound, bound)
+        bound = math.sqrt(3.0 / (self.num_relations * self.num_bases))
+        nn.init.uniform_(self.comp, -bound, bound)
         if self.bias is not None:
             nn.init.zeros_(self.bias)
 

@@ -1,0 +1,67 @@
+"""Straight-through Gumbel-softmax and the symbol ↔ bit-vector code of messages.
+
+A hard straight-through sample is one-hot in the forward pass and has the gradient of
+the relaxed softmax in the backward pass (Jang et al. 2017), which is what lets the
+discrete messages and the discrete keep/drop edge decisions be trained end to end.
+
+Randomness: every sampler takes an optional ``torch.Generator``; with None it draws from
+torch's global RNG, which the training loop seeds in its one seeding block. Unlike
+``torch.nn.functional.gumbel_softmax`` this makes a sample reproducible in isolation.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+_TINY = 1e-10  # keeps log(u) and log(-log(u)) finite for u at the edges of [0, 1)
+
+
+def gumbel_noise(
+    shape: torch.Size | tuple[int, ...], like: Tensor, generator: torch.Generator | None
+) -> Tensor:
+    """Standard Gumbel samples ``-log(-log(u))``, u ~ U[0, 1), dtype and device of ``like``."""
+    u = torch.rand(shape, generator=generator, dtype=like.dtype, device=like.device)
+    return -torch.log(-torch.log(u + _TINY) + _TINY)
+
+
+def straight_through(soft: Tensor) -> Tensor:
+    """One-hot of ``soft``'s argmax over the last axis, with ``soft``'s gradient."""
+    index = soft.argmax(dim=-1, keepdim=True)
+    hard = torch.zeros_like(soft).scatter_(-1, index, 1.0)
+    return hard - soft.detach() + soft
+
+
+def gumbel_softmax_st(
+    logits: Tensor, tau: float = 1.0, generator: torch.Generator | None = None
+) -> Tensor:
+    """Hard straight-through Gumbel-softmax sample over the last axis of ``logits``.
+
+    Forward: one-hot of argmax(logits + g), g ~ Gumbel, i.e. an exact sample of
+    Categorical(softmax(logits)). Backward: the gradient of softmax((logits + g) / tau).
+    """
+    if not tau > 0:
+        raise ValueError(f"tau={tau!r} is invalid: expected a positive temperature")
+    noisy = logits + gumbel_noise(logits.shape, logits, generator)
+    return straight_through(torch.softmax(noisy / tau, dim=-1))
+
+
+def bit_table(bits: int, like: Tensor | None = None) -> Tensor:
+    """float (2^bits, bits): row s is the binary code of symbol s, most significant bit first."""
+    if isinstance(bits, bool) or not isinstance(bits, int) or not 1 <= bits <= 16:
+        raise ValueError(f"bits={bits!r} is invalid: expected an integer in 1..16")
+    symbols = torch.arange(2**bits)
+    shifts = torch.arange(bits - 1, -1, -1)
+    table = ((symbols[:, None] >> shifts) & 1).float()
+    return table if like is None else table.to(like)
+
+
+def symbols_to_bits(one_hot: Tensor, table: Tensor) -> Tensor:
+    """(..., 2^bits) one-hot symbols → (..., bits) bit vectors; differentiable when one-hot is ST."""
+    return one_hot @ table
+
+
+def bits_to_symbols(bits: Tensor) -> Tensor:
+    """(..., bits) 0/1 → int64 (...,) symbol indices (the inverse of ``bit_table``)."""
+    weights = 2 ** torch.arange(bits.shape[-1] - 1, -1, -1, device=bits.device)
+    return (bits.long() * weights).sum(-1)

@@ -1,0 +1,263 @@
+"""Per-agent policies: graph perception, a recurrent core and two actor-critics.
+
+Each agent owns one ``AgentPolicy`` (independent parameters, as in the paper):
+
+    ObservationBatch ─► GraphEncoder (R-GCN → abstractor → R-GCN, see
+    ``learners.abstractors``) ─► readout ⊕ received bits ⊕ position ─► torso (Linear)
+    ─► core (GRU cell, default on) ─► physical actor-critic: 4 move logits, V
+                                     └► message actor-critic: 2^bits symbol logits, V
+
+The GRU core is on by default: a 7×7 view of a 15×15 maze does not show the goal most
+of the time, and an agent without memory cannot explore systematically (the frontier
+baseline needs its memory of seen cells for the same reason). ``core="none"`` gives
+the paper's feed-forward reading.
+
+Messages: the message head samples a symbol with the hard straight-through
+Gumbel-softmax and maps it to the env's bit vector (``learners.gumbel``): 0/1 in the
+forward pass, the relaxed gradient in the backward pass. ``relay`` carries those bits to
+a receiver through whatever the channel did, so a receiver's loss reaches the sender.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from learners.abstractors import ABSTRACTORS, make_abstractor
+from learners.gumbel import bit_table, gumbel_softmax_st, straight_through, symbols_to_bits
+from learners.observations import ObservationBatch
+from learners.rgcn import RGCN
+from mjnav.graph import resolve_relations, view_adjacency
+from mjnav.tiles import N_TILE_CLASSES
+
+N_MOVES = 4
+CORES = ("gru", "none")
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """Architecture of one agent's policy (all agents share the architecture, not weights)."""
+
+    view: int = 7
+    """Side of the tile view; the graph has view² nodes."""
+    relations: str | tuple[str, ...] = "all14"
+    """Table I relations of the graph: a set name of ``mjnav.graph`` or a tuple of names."""
+    n_agents: int = 2
+    """Agents in the env; a receiver reads n_agents - 1 messages."""
+    comm_bits: int = 0
+    """Bits per message; 0 disables the message actor-critic."""
+    observe_position: bool = False
+    """Whether observations carry the agent's own position (fed to the torso)."""
+    hidden: int = 32
+    """Width of every R-GCN layer."""
+    encoder_layers: int = 8
+    """R-GCN layers before the abstractor (the paper's 8)."""
+    post_layers: int = 1
+    """R-GCN layers on the abstracted graph (0 skips them)."""
+    num_bases: int = 4
+    """Basis matrices per R-GCN layer."""
+    abstractor: str = "mlp"
+    """Graph abstractor: ``none``, ``mlp`` or ``rgae``."""
+    core: str = "gru"
+    """Recurrent core: ``gru`` or ``none`` (feed-forward)."""
+    core_size: int = 128
+    """Width of the torso and of the GRU state."""
+    head_hidden: int = 64
+    """Hidden width of each actor-critic head."""
+    message_tau: float = 1.0
+    """Temperature of the message Gumbel-softmax's backward relaxation."""
+
+    def __post_init__(self) -> None:
+        if self.abstractor not in ABSTRACTORS:
+            raise ValueError(f"abstractor={self.abstractor!r}: expected one of {ABSTRACTORS}")
+        if self.core not in CORES:
+            raise ValueError(f"core={self.core!r}: expected one of {CORES}")
+        if not 0 <= self.comm_bits <= 16:
+            raise ValueError(f"comm_bits={self.comm_bits!r}: expected 0..16 (2^bits symbols)")
+        if self.view < 1 or self.view % 2 == 0:
+            raise ValueError(f"view={self.view!r}: expected an odd positive integer")
+        resolve_relations(self.relations)
+
+    @property
+    def has_channel(self) -> bool:
+        return self.comm_bits > 0 and self.n_agents > 1
+
+
+class GraphEncoder(nn.Module):
+    """Node features → readout (batch, 2·d): own node state and masked mean of all nodes."""
+
+    def __init__(self, config: PolicyConfig):
+        super().__init__()
+        adjacency = view_adjacency(config.view, config.relations).astype(np.float32)
+        self.register_buffer("adjacency", torch.from_numpy(adjacency), persistent=False)
+        r = adjacency.shape[0]
+        features = N_TILE_CLASSES + 2
+        self.encoder = RGCN(features, config.hidden, r, config.encoder_layers, config.num_bases)
+        self.abstractor = make_abstractor(config.abstractor, config.hidden, r, N_TILE_CLASSES)
+        d = self.abstractor.out_channels
+        self.post = None
+        if config.post_layers > 0:
+            self.post = RGCN(d, d, r, config.post_layers, min(config.num_bases, r))
+        self.out_channels = 2 * d
+
+    def forward(
+        self, features: Tensor, generator: torch.Generator | None = None
+    ) -> tuple[Tensor, Tensor]:
+        """(batch, N, F) features → readout (batch, 2·d) and the abstraction loss."""
+        h = self.encoder(features, self.adjacency)
+        graph = self.abstractor(h, self.adjacency, features, generator)
+        z = graph.nodes if self.post is None else self.post(graph.nodes, graph.adjacency)
+        mask = graph.node_mask.unsqueeze(-1)
+        pooled = (z * mask).sum(1) / mask.sum(1).clamp_min(1.0)
+        return torch.cat([z[:, z.shape[1] // 2], pooled], dim=-1), graph.loss
+
+
+class ActorCritic(nn.Module):
+    """One actor-critic head: a hidden layer, then policy logits and a state value."""
+
+    def __init__(self, in_features: int, n_actions: int, hidden: int):
+        super().__init__()
+        self.body = nn.Sequential(nn.Linear(in_features, hidden), nn.ReLU())
+        self.policy = nn.Linear(hidden, n_actions)
+        self.value = nn.Linear(hidden, 1)
+        # Near-uniform initial policies, as is usual for actor-critics.
+        nn.init.normal_(self.policy.weight, std=0.01)
+        nn.init.zeros_(self.policy.bias)
+
+    def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        z = self.body(x)
+        return self.policy(z), self.value(z).squeeze(-1)
+
+
+@dataclass(frozen=True)
+class PolicyOutput:
+    """One step of one agent's policy for a batch."""
+
+    move_logits: Tensor
+    """(B, 4) logits of the physical action."""
+    move_value: Tensor
+    """(B,) critic of the physical actor-critic."""
+    hidden: Tensor | None
+    """(B, core_size) new GRU state, or None without a core."""
+    abstraction_loss: Tensor
+    """Scalar loss of the graph abstractor (unweighted)."""
+    message_logits: Tensor | None = None
+    """(B, 2^bits) logits of the message symbol, or None without a channel."""
+    message_value: Tensor | None = None
+    """(B,) critic of the message actor-critic."""
+    message_symbol: Tensor | None = None
+    """int64 (B,) sampled symbol."""
+    message_bits: Tensor | None = None
+    """(B, bits) the symbol's bits, 0/1 forward, straight-through backward."""
+
+
+class AgentPolicy(nn.Module):
+    """One agent's network (see the module docstring)."""
+
+    def __init__(self, config: PolicyConfig):
+        super().__init__()
+        self.config = config
+        self.graph = GraphEncoder(config)
+        inputs = self.graph.out_channels
+        if config.has_channel:
+            inputs += (config.n_agents - 1) * config.comm_bits
+        if config.observe_position:
+            inputs += 2
+        self.torso = nn.Sequential(nn.Linear(inputs, config.core_size), nn.ReLU())
+        self.core = nn.GRUCell(config.core_size, config.core_size) if config.core == "gru" else None
+        self.move_head = ActorCritic(config.core_size, N_MOVES, config.head_hidden)
+        self.message_head = None
+        if config.comm_bits > 0:
+            self.message_head = ActorCritic(
+                config.core_size, 2**config.comm_bits, config.head_hidden
+            )
+            self.register_buffer("bit_table", bit_table(config.comm_bits), persistent=False)
+
+    def initial_state(self, batch: int) -> Tensor | None:
+        """Zero GRU state (batch, core_size), or None without a core."""
+        return None if self.core is None else torch.zeros(batch, self.config.core_size)
+
+    def _inputs(self, obs: ObservationBatch, messages: Tensor | None, readout: Tensor) -> Tensor:
+        parts = [readout]
+        if self.config.has_channel:
+            received = obs.messages if messages is None else messages
+            if received is None:
+                raise ValueError("the policy has a channel but got no received messages")
+            parts.append(received)
+        if self.config.observe_position:
+            if obs.position is None:
+                raise ValueError("the policy observes position but the batch has none")
+            parts.append(obs.position)
+        return torch.cat(parts, dim=-1)
+
+    def forward(
+        self,
+        obs: ObservationBatch,
+        hidden: Tensor | None = None,
+        messages: Tensor | None = None,
+        generator: torch.Generator | None = None,
+    ) -> PolicyOutput:
+        """One step for a batch.
+
+        Args:
+            obs: the batch from ``learners.observations.observation_tensors``.
+            hidden: GRU state; None starts from zeros.
+            messages: (B, (N-1)·bits) received bits overriding ``obs.messages``, e.g. the
+                differentiable output of ``relay``.
+            generator: drives the abstractor's and the message's Gumbel noise.
+        """
+        readout, abstraction_loss = self.graph(obs.features, generator)
+        x = self.torso(self._inputs(obs, messages, readout))
+        if self.core is not None:
+            hidden = self.core(x, hidden if hidden is not None else self.initial_state(len(obs)))
+            x = hidden
+        move_logits, move_value = self.move_head(x)
+        out = PolicyOutput(move_logits, move_value, hidden, abstraction_loss)
+        if self.message_head is None:
+            return out
+        message_logits, message_value = self.message_head(x)
+        if self.training:
+            one_hot = gumbel_softmax_st(message_logits, self.config.message_tau, generator)
+        else:  # greedy symbol, still differentiable straight-through
+            one_hot = straight_through(torch.softmax(message_logits, dim=-1))
+        return PolicyOutput(
+            move_logits, move_value, hidden, abstraction_loss, message_logits,
+            message_value, one_hot.argmax(-1), symbols_to_bits(one_hot, self.bit_table),
+        )  # fmt: skip
+
+
+def make_policies(config: PolicyConfig) -> nn.ModuleList:
+    """One independently initialised ``AgentPolicy`` per agent."""
+    return nn.ModuleList(AgentPolicy(config) for _ in range(config.n_agents))
+
+
+def sample_moves(logits: Tensor, generator: torch.Generator | None = None) -> Tensor:
+    """int64 (B,) moves drawn from softmax(logits) with ``generator``."""
+    return torch.multinomial(torch.softmax(logits.detach(), -1), 1, generator=generator).squeeze(-1)
+
+
+def relay(sent_bits: Sequence[Tensor], received: Tensor) -> list[Tensor]:
+    """Each receiver's input built from the senders' differentiable bits.
+
+    Args:
+        sent_bits: per agent, (B, bits) straight-through bits it sent on the last step.
+        received: (N, B, N-1, bits) 0/1 what each receiver actually got (from the env),
+            senders in increasing order without the receiver (``mjnav.channel.others``).
+
+    Returns:
+        Per receiver, (B, (N-1)·bits) equal to ``received`` in the forward pass; where
+        the channel flipped or dropped a bit, the bit is ``1 - sent`` so the gradient
+        still reaches the sender (with its sign turned, as the bit was).
+    """
+    n = len(sent_bits)
+    out = []
+    for i in range(n):
+        senders = torch.stack([sent_bits[j] for j in range(n) if j != i], dim=1)
+        flipped = (received[i] != senders.detach().round()).to(senders.dtype)
+        bits = senders + flipped * (1.0 - 2.0 * senders)
+        out.append(bits.flatten(1))
+    return out

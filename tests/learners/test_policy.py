@@ -1,0 +1,117 @@
+"""Per-agent policies: shapes, independence, and gradients across the message channel."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+import mjnav
+from learners.observations import observation_tensors
+from learners.policy import AgentPolicy, PolicyConfig, make_policies, relay, sample_moves
+
+torch.set_num_threads(1)
+SMALL = {"view": 5, "hidden": 8, "encoder_layers": 2, "core_size": 16, "head_hidden": 8}
+
+
+@pytest.fixture(scope="module")
+def observations():
+    env = mjnav.parallel_env(size=9, view=5, comm_bits=3, observe_position=True)
+    obs, _ = env.reset(seed=0)
+    return obs
+
+
+@pytest.mark.parametrize("abstractor", ["none", "mlp", "rgae"])
+@pytest.mark.parametrize("core", ["gru", "none"])
+def test_output_shapes(observations, abstractor, core):
+    config = PolicyConfig(
+        **SMALL, comm_bits=3, observe_position=True, abstractor=abstractor, core=core
+    )
+    batch = observation_tensors([observations["robot_0"]] * 4, size=(9, 9))
+    out = AgentPolicy(config)(batch, generator=torch.Generator().manual_seed(0))
+    assert out.move_logits.shape == (4, 4) and out.move_value.shape == (4,)
+    assert out.message_logits.shape == (4, 8) and out.message_value.shape == (4,)
+    assert out.message_bits.shape == (4, 3) and out.message_symbol.shape == (4,)
+    assert set(out.message_bits.detach().unique().tolist()) <= {0.0, 1.0}
+    assert (out.hidden is None) == (core == "none")
+    if core == "gru":
+        assert out.hidden.shape == (4, 16)
+    assert out.abstraction_loss.dim() == 0
+
+
+def test_without_channel_there_is_no_message_head(observations):
+    config = PolicyConfig(**SMALL, comm_bits=0, abstractor="none")
+    obs = {"tiles": observations["robot_0"]["tiles"]}
+    out = AgentPolicy(config)(observation_tensors(obs))
+    assert out.message_logits is None and out.message_bits is None
+
+
+def test_agents_have_independent_parameters():
+    policies = make_policies(PolicyConfig(**SMALL, n_agents=3))
+    assert len(policies) == 3
+    ids = {id(p) for policy in policies for p in policy.parameters()}
+    assert len(ids) == 3 * len(list(policies[0].parameters()))
+    first = [p for p in policies[0].parameters()][0]
+    assert not torch.equal(first, [p for p in policies[1].parameters()][0])
+
+
+def test_a_receivers_loss_reaches_the_senders_message_head(observations):
+    torch.manual_seed(0)
+    config = PolicyConfig(**SMALL, comm_bits=3, observe_position=True, abstractor="mlp")
+    sender, receiver = make_policies(config)
+    gen = torch.Generator().manual_seed(0)
+    sent = sender(observation_tensors(observations["robot_0"], (9, 9)), generator=gen)
+    received = sent.message_bits.detach().round()[None, :, None]  # (1, B, N-1, bits)
+    bits = relay(  # robot_1 hears robot_0, the sender
+        [sent.message_bits, torch.zeros_like(sent.message_bits)], received.expand(2, -1, -1, -1)
+    )
+    obs = observation_tensors(observations["robot_1"], (9, 9))
+    out = receiver(obs, messages=bits[1], generator=gen)
+    loss = out.move_logits.logsumexp(-1).sum() + out.move_value.sum()
+    loss.backward()
+    grad = sender.message_head.policy.weight.grad
+    assert grad is not None and grad.abs().sum() > 0
+    assert sender.move_head.policy.weight.grad is None  # only the message path connects them
+
+
+def test_relay_reproduces_what_the_channel_delivered():
+    sent = [torch.tensor([[1.0, 0.0, 1.0]], requires_grad=True) for _ in range(3)]
+    received = torch.tensor(
+        [[[[1, 0, 1], [0, 0, 1]]], [[[1, 0, 1], [1, 0, 1]]], [[[0, 0, 0], [1, 1, 1]]]]
+    )
+    bits = relay(sent, received.float())  # (N=3, B=1, N-1=2, bits=3)
+    for i in range(3):
+        assert torch.equal(bits[i].detach(), received[i].flatten(1).float())
+    bits[0].sum().backward()  # receiver 0 hears agents 1 and 2
+    assert sent[0].grad is None and sent[1].grad is not None and sent[2].grad is not None
+    # The flipped bit (agent 2's first bit, 1 → 0 for receiver 0) turns its gradient.
+    assert sent[2].grad.tolist() == [[-1.0, 1.0, 1.0]]
+
+
+def test_eval_messages_are_greedy(observations):
+    config = PolicyConfig(**SMALL, comm_bits=3, abstractor="none")
+    policy = AgentPolicy(config).eval()
+    obs = {k: v for k, v in observations["robot_0"].items() if k != "position"}
+    out = policy(observation_tensors(obs))
+    assert out.message_symbol.item() == out.message_logits.argmax(-1).item()
+
+
+def test_sample_moves_follows_its_generator():
+    logits = torch.zeros(100, 4)
+    a = sample_moves(logits, torch.Generator().manual_seed(0))
+    b = sample_moves(logits, torch.Generator().manual_seed(0))
+    assert torch.equal(a, b) and set(a.tolist()) == {0, 1, 2, 3}
+
+
+def test_missing_inputs_raise(observations):
+    config = PolicyConfig(**SMALL, comm_bits=3, observe_position=True, abstractor="none")
+    obs = {"tiles": observations["robot_0"]["tiles"]}
+    with pytest.raises(ValueError, match="messages"):
+        AgentPolicy(config)(observation_tensors(obs))
+
+
+@pytest.mark.parametrize(
+    ("field", "value"), [("abstractor", "gat"), ("core", "lstm"), ("comm_bits", 20), ("view", 4)]
+)
+def test_config_rejects_bad_values(field, value):
+    with pytest.raises(ValueError, match=field):
+        PolicyConfig(**{field: value})
