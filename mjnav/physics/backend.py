@@ -1,0 +1,219 @@
+"""``MujocoBackend``: the ``mjnav.env.Backend`` protocol carried out in physics.
+
+One decision step: each robot reads the tile ahead from its own camera's segmented
+tiles, the team plans with the grid rules on what it perceives
+(``mjnav.physics.planning``), then the ``WaypointController`` of every driving robot
+steers its wheels until every robot has settled; a robot that touches a wall or a
+robot on the way drives back to its own cell centre. The cells reported are where the
+robots physically are. Observations are rendered once everything has settled.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from mjnav.config import NavConfig
+from mjnav.maze import Cell, Layout
+from mjnav.physics import constants as K
+from mjnav.physics import planning as P
+from mjnav.physics.cameras import Cameras
+from mjnav.physics.config import PhysicsConfig
+from mjnav.physics.controller import DriveLimits, Pose, WaypointController
+from mjnav.physics.frames import cell_center
+from mjnav.physics.perception import segment_tiles
+from mjnav.physics.world import World
+from mjnav.tiles import observe_tiles, static_map
+
+#: A leader has left a cell once its centre is this far (in cells) beyond the cell's edge
+#: plus its own radius, so a follower entering cannot touch it.
+LEADER_CLEARANCE = 0.04
+
+FrameCallback = Callable[["MujocoBackend"], None]
+
+
+def drive_limits(config: PhysicsConfig) -> DriveLimits:
+    return DriveLimits(
+        wheel_radius=K.WHEEL_RADIUS,
+        wheel_base=K.WHEEL_BASE,
+        max_wheel_speed=config.max_wheel_speed,
+        max_accel=config.max_accel,
+        max_turn_rate=config.max_turn_rate,
+        position_tolerance=config.position_tolerance,
+        heading_tolerance=config.heading_tolerance,
+        settle_speed=config.settle_speed,
+        control_dt=config.control_dt,
+        allow_reverse=config.allow_reverse,
+    )
+
+
+class MujocoBackend:
+    """Differential-drive robots in a MuJoCo maze, behind the grid world's interface.
+
+    Attributes:
+        frame_callback: called with the backend after every controller tick of a step
+            (intermediate physics states, for smooth videos); None to skip.
+    """
+
+    def __init__(self, nav: NavConfig, physics: PhysicsConfig | None = None):
+        self.nav = nav
+        self.config = physics or PhysicsConfig()
+        self.frame_callback: FrameCallback | None = None
+        self.world: World | None = None
+        self.cameras: Cameras | None = None
+        self._limits = drive_limits(self.config)
+        self._tiles: list[np.ndarray] | None = None
+        self.last_images: list[np.ndarray] | None = None
+
+    # -- Backend protocol ----------------------------------------------------------
+    def reset(self, layout: Layout) -> None:
+        self._close_cameras()
+        self.world = World(layout, self.config, self.nav.view)
+        self.cameras = Cameras(self.world, self.nav.view * self.config.px_per_tile)
+        self._padded = static_map(layout, self.nav.view)
+        self._controllers = [WaypointController(self._limits) for _ in layout.starts]
+        self._tiles = None
+        self.last_images = None
+
+    def execute(
+        self, positions: list[Cell], moves: list[int], arrived: list[bool]
+    ) -> tuple[list[Cell], list[int], list[dict[str, Any]]]:
+        world = self._world()
+        layout = world.layout
+        tiles = self._tiles if self._tiles is not None else self._perceive(positions)
+        sees_wall = [P.wall_ahead(t, m) for t, m in zip(tiles, moves, strict=True)]
+        plan = P.plan_moves(positions, moves, arrived, sees_wall, layout.shape, layout.goal)
+        for i in range(world.n_robots):
+            world.set_ghost(i, arrived[i] or plan.targets[i] == layout.goal)
+        outcomes, fault = self._drive(positions, plan)
+        self._tiles = None
+        if fault is not None:
+            return list(positions), [0] * world.n_robots, self._extra(positions, outcomes, fault)
+        cells = world.cells()
+        new = [positions[i] if arrived[i] else cells[i] for i in range(world.n_robots)]
+        collisions = [int(not arrived[i] and new[i] == positions[i]) for i in range(len(new))]
+        return new, collisions, self._extra(new, outcomes, None)
+
+    def observe(self, positions: list[Cell]) -> tuple[list[np.ndarray], list[dict[str, Any]]]:
+        tiles = self._perceive(positions)
+        self._tiles = tiles
+        if self.config.return_image and self.last_images is not None:
+            return tiles, [{"image": image} for image in self.last_images]
+        return tiles, [{} for _ in tiles]
+
+    def render(self, positions: list[Cell]) -> np.ndarray:
+        assert self.cameras is not None, "render() before reset()"
+        return self.cameras.overview()
+
+    def close(self) -> None:
+        self._close_cameras()
+        self.world = None
+
+    # -- internals -------------------------------------------------------------------
+    def _world(self) -> World:
+        if self.world is None:
+            raise RuntimeError("the backend was used before reset()")
+        return self.world
+
+    def _close_cameras(self) -> None:
+        if self.cameras is not None:
+            self.cameras.close()
+            self.cameras = None
+
+    def true_tiles(self, positions: list[Cell]) -> list[np.ndarray]:
+        view = self.nav.view
+        return [observe_tiles(self._padded, positions, i, view) for i in range(len(positions))]
+
+    def _perceive(self, positions: list[Cell]) -> list[np.ndarray]:
+        """Each robot's tiles: segmented from its camera, or the ground truth (oracle)."""
+        world = self._world()
+        needs_images = self.config.perception == "camera" or self.config.return_image
+        if needs_images:
+            assert self.cameras is not None
+            self.last_images = [self.cameras.ego(i) for i in range(world.n_robots)]
+        if self.config.perception == "oracle":
+            return self.true_tiles(positions)
+        view = self.nav.view
+        return [segment_tiles(image, view) for image in self.last_images or []]
+
+    def _drive(self, positions: list[Cell], plan: P.MovePlan) -> tuple[list[str], str | None]:
+        """Run the controllers until all robots settle; (outcomes, fault or None)."""
+        world = self._world()
+        n_rows, cs = world.layout.shape[0], self.config.cell_size
+        outcomes = list(plan.outcomes)
+        poses = world.poses()
+        active = [t is not None for t in plan.targets]
+        returning = [False] * world.n_robots
+        for i, target in enumerate(plan.targets):
+            if target is None:
+                self._controllers[i].stop()
+            else:
+                self._controllers[i].start(poses[i], cell_center(target, n_rows, cs))
+        origins = [cell_center(p, n_rows, cs) for p in positions]
+        deadline = world.time + self.config.move_time_budget
+        commands = [(0.0, 0.0)] * world.n_robots
+        while True:
+            poses, speeds, yaw_rates = world.poses(), world.speeds(), world.yaw_rates()
+            bumped = world.bumped()
+            for i in range(world.n_robots):
+                if not active[i]:
+                    continue
+                ctrl = self._controllers[i]
+                leader = plan.leaders[i]
+                if not returning[i] and (i in bumped or (leader is not None and returning[leader])):
+                    # Touched something, or the robot ahead will not leave: go back home.
+                    returning[i] = True
+                    outcomes[i] = P.BUMPED_RETURNED if i in bumped else P.BLOCKED
+                    ctrl.start(poses[i], origins[i])
+                may_drive = (
+                    returning[i]
+                    or leader is None
+                    or self._left_cell(poses[leader], plan.targets[i])
+                )
+                commands[i] = ctrl.command(poses[i], speeds[i], yaw_rates[i], may_drive)
+            if all(c.done for c in self._controllers):
+                break
+            if world.time >= deadline:
+                for i in range(world.n_robots):
+                    if not self._controllers[i].done:
+                        outcomes[i] = P.TIMEOUT
+                        self._controllers[i].stop()
+                break
+            world.set_wheels(commands)
+            fault = world.step(self.config.control_every)
+            if fault is not None:
+                return outcomes, fault
+            if self.frame_callback is not None:
+                self.frame_callback(self)
+        world.set_wheels([(0.0, 0.0)] * world.n_robots)
+        for i in range(world.n_robots):
+            if active[i] and not outcomes[i]:
+                outcomes[i] = P.MOVED
+        return outcomes, None
+
+    def _left_cell(self, leader: Pose, cell: Cell | None) -> bool:
+        assert cell is not None
+        cs = self.config.cell_size
+        cx, cy = cell_center(cell, self._world().layout.shape[0], cs)
+        reach = 0.5 * cs + K.ROBOT_RADIUS + LEADER_CLEARANCE * cs
+        return max(abs(leader.x - cx), abs(leader.y - cy)) >= reach
+
+    def _extra(
+        self, cells: list[Cell], outcomes: list[str], fault: str | None
+    ) -> list[dict[str, Any]]:
+        world = self._world()
+        truth = self.true_tiles(cells)
+        extra = []
+        for i, pose in enumerate(world.poses()):
+            info: dict[str, Any] = {
+                "pose": (pose.x, pose.y, pose.yaw),
+                "outcome": outcomes[i],
+                "sim_time": world.time,
+                "tiles_true": truth[i],
+            }
+            if fault is not None:
+                info["physics_error"] = fault
+            extra.append(info)
+        return extra

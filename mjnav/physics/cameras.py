@@ -1,0 +1,81 @@
+"""Offscreen renderers of one world: the robots' egocentric cameras, overview, first person.
+
+Renderers hold a GL context, which belongs to the process that made it: they are
+created lazily on first use (so an env can be built, then forked or pickled into a
+worker that renders) and re-created if the process changed. ``close()`` frees them
+explicitly, so nothing is left for the interpreter's exit to tear down.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from mjnav.physics.mj import mujoco
+from mjnav.physics.world import World
+
+_OFF_FLAGS = (
+    mujoco.mjtRndFlag.mjRND_SHADOW,
+    mujoco.mjtRndFlag.mjRND_REFLECTION,
+    mujoco.mjtRndFlag.mjRND_SKYBOX,
+)
+
+
+class Cameras:
+    """Renders images of ``world``; one renderer per image size, made on first use."""
+
+    def __init__(self, world: World, ego_size: int):
+        self.world = world
+        self.ego_size = ego_size
+        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._pid = os.getpid()
+        self.n_renders = 0
+
+    def _renderer(self, height: int, width: int) -> mujoco.Renderer:
+        if self._pid != os.getpid():
+            # Inherited across a fork: those contexts are the parent's; never touch them.
+            for renderer in self._renderers.values():
+                _disown(renderer)
+            self._renderers = {}
+            self._pid = os.getpid()
+        key = (height, width)
+        renderer = self._renderers.get(key)
+        if renderer is None:
+            renderer = mujoco.Renderer(self.world.model, height, width)
+            for flag in _OFF_FLAGS:
+                renderer.scene.flags[flag] = 0
+            self._renderers[key] = renderer
+        return renderer
+
+    def _render(self, camera: int, height: int, width: int) -> np.ndarray:
+        renderer = self._renderer(height, width)
+        renderer.update_scene(self.world.data, camera=camera)
+        self.n_renders += 1
+        return renderer.render()
+
+    def ego(self, robot: int) -> np.ndarray:
+        """Robot ``robot``'s top-down view, uint8 (ego_size, ego_size, 3), north up."""
+        s = self.ego_size
+        return self._render(self.world.ego_cameras[robot], s, s)
+
+    def fpv(self, robot: int, height: int = 120, width: int = 160) -> np.ndarray:
+        """Robot ``robot``'s forward-looking first-person view."""
+        return self._render(self.world.fpv_cameras[robot], height, width)
+
+    def overview(self, size: int = 480) -> np.ndarray:
+        """The whole arena from above, uint8 (size, size, 3)."""
+        return self._render(self.world.overview_camera, size, size)
+
+    def close(self) -> None:
+        if self._pid == os.getpid():
+            for renderer in self._renderers.values():
+                renderer.close()
+        self._renderers = {}
+
+
+def _disown(renderer: mujoco.Renderer) -> None:
+    """Make a renderer inherited from a parent process forget its GL objects unfreed."""
+    # Its __del__ would otherwise free the parent's contexts from this process.
+    renderer._mjr_context = None
+    renderer._gl_context = None

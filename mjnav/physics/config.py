@@ -1,0 +1,105 @@
+"""``PhysicsConfig``: the settings of the MuJoCo backend that the grid world lacks.
+
+Keyword arguments of ``mjnav.parallel_env(backend="mujoco", ...)`` that are fields of
+this class go here, the rest to ``mjnav.config.NavConfig``; both go through
+``mjnav.config.from_dict``, which names unknown keys and wrong types.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from mjnav.config import ConfigError, from_dict
+
+PERCEPTION_MODES = ("camera", "oracle")
+
+#: The robot is 0.28 m across; below this cell size it no longer fits with a margin.
+MIN_CELL_SIZE = 0.4
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    """Physics, control and camera settings of the MuJoCo backend (SI units)."""
+
+    cell_size: float = 0.5
+    """Side of one grid cell, in metres."""
+    wall_height: float = 0.25
+    """Height of the wall boxes, in metres."""
+    timestep: float = 0.005
+    """Physics time step, in seconds."""
+    control_every: int = 4
+    """Physics steps per controller update (the controller runs at 1 / (timestep * this))."""
+    px_per_tile: int = 8
+    """Egocentric camera pixels per cell; the image is (view * px, view * px)."""
+    camera_height_cells: float = 14.0
+    """Height of the egocentric camera above the floor, in cells: higher means less parallax."""
+    perception: str = "camera"
+    """``camera``: tiles segmented from each robot's image; ``oracle``: ground-truth tiles."""
+    return_image: bool = False
+    """Add each robot's egocentric RGB image to its observation as ``image``."""
+    max_wheel_speed: float = 45.0
+    """Wheel speed limit, in rad/s (wheel radius 0.04 m: 1.8 m/s)."""
+    max_accel: float = 6.0
+    """Planned deceleration when approaching a target, in m/s²."""
+    max_turn_rate: float = 14.0
+    """Turn-in-place yaw rate limit, in rad/s."""
+    position_tolerance: float = 0.025
+    """A move ends when the robot is this close to the cell centre, in metres."""
+    heading_tolerance: float = 0.12
+    """Turn in place until the heading error is below this, in radians."""
+    settle_speed: float = 0.08
+    """Linear speed (m/s) below which a robot at its target counts as settled."""
+    move_time_budget: float = 3.0
+    """Sim seconds one decision step may take before unfinished moves time out."""
+    allow_reverse: bool = True
+    """Drive backwards into a cell behind instead of turning around."""
+
+    def __post_init__(self) -> None:
+        _check(self.cell_size >= MIN_CELL_SIZE, "cell_size", self.cell_size, f"≥ {MIN_CELL_SIZE} m")
+        _check(self.wall_height > 0, "wall_height", self.wall_height, "> 0 m")
+        _check(0 < self.timestep <= 0.02, "timestep", self.timestep, "in (0, 0.02] s")
+        _check(self.control_every >= 1, "control_every", self.control_every, "≥ 1")
+        _check(self.px_per_tile >= 4, "px_per_tile", self.px_per_tile, "≥ 4")
+        _check(
+            self.camera_height_cells >= 4, "camera_height_cells", self.camera_height_cells, "≥ 4"
+        )
+        _check(
+            self.perception in PERCEPTION_MODES,
+            "perception",
+            self.perception,
+            f"one of {PERCEPTION_MODES}",
+        )
+        for key in ("max_wheel_speed", "max_accel", "max_turn_rate", "settle_speed"):
+            _check(getattr(self, key) > 0, key, getattr(self, key), "> 0")
+        _check(
+            0 < self.position_tolerance < 0.1 * self.cell_size,
+            "position_tolerance",
+            self.position_tolerance,
+            f"in (0, {0.1 * self.cell_size}) m (10% of a cell)",
+        )
+        _check(
+            0 < self.heading_tolerance < 0.5,
+            "heading_tolerance",
+            self.heading_tolerance,
+            "in (0, 0.5) rad",
+        )
+        _check(self.move_time_budget > 0, "move_time_budget", self.move_time_budget, "> 0 s")
+
+    @property
+    def control_dt(self) -> float:
+        """Seconds between controller updates."""
+        return self.timestep * self.control_every
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> PhysicsConfig:
+        return from_dict(cls, values)
+
+
+def _check(ok: bool, key: str, value: object, expected: str) -> None:
+    if not ok:
+        raise ConfigError(f"{key}={value!r} is invalid: expected {expected}")
+
+
+PHYSICS_KEYS = frozenset(PhysicsConfig.__dataclass_fields__)

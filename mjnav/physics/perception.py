@@ -1,0 +1,79 @@
+"""Tile segmentation: an egocentric camera image to the (view × view) tile classes.
+
+The egocentric camera looks straight down with north up and spans exactly
+``view × view`` cells, so tile (i, j) is the pixel block of row i, column j. Pixels are
+labelled by colour in HSV, which separates the scene's paints regardless of how
+brightly each surface is lit: unsaturated bright = floor, unsaturated dark = wall
+(tops and sides), saturated green = goal pad, any other saturated hue = a robot.
+Each tile then votes over a window inside it, so a robot off its cell centre by up to
+a tenth of a cell (a sub-pixel shift of every tile at 8 px per tile) and the parallax
+of the wall tops do not change the answer. Precedence follows ``mjnav.tiles``: SELF
+(centre) over GOAL over AGENT over the static map.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from mjnav.tiles import Tile
+
+#: OpenCV hue (0..179) band of the goal pad's green; robots' paints lie outside it.
+GOAL_HUE = (45, 85)
+#: Saturation (0..255) above which a pixel is paint (goal or robot), not floor or wall.
+MIN_PAINT_SATURATION = 100
+MIN_PAINT_VALUE = 50
+#: Value (0..255) below which an unsaturated pixel is wall.
+MAX_WALL_VALUE = 110
+#: Fractions of a tile's outer window that make it GOAL or AGENT.
+GOAL_FRACTION = 0.15
+AGENT_FRACTION = 0.15
+#: Fraction of a tile's inner window that makes it WALL.
+WALL_FRACTION = 0.5
+
+
+def label_pixels(image: np.ndarray) -> np.ndarray:
+    """Per-pixel classes (uint8 (H, W) of FLOOR, WALL, GOAL, AGENT) of an RGB uint8 image."""
+    hsv = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2HSV)
+    hue, sat, val = hsv[..., 0], hsv[..., 1], hsv[..., 2]
+    paint = (sat >= MIN_PAINT_SATURATION) & (val >= MIN_PAINT_VALUE)
+    goal = paint & (hue >= GOAL_HUE[0]) & (hue <= GOAL_HUE[1])
+    labels = np.where(val < MAX_WALL_VALUE, np.uint8(Tile.WALL), np.uint8(Tile.FLOOR))
+    labels[paint] = Tile.AGENT
+    labels[goal] = Tile.GOAL
+    return labels
+
+
+def segment_tiles(image: np.ndarray, view: int) -> np.ndarray:
+    """The int8 (view, view) tile classes seen in an egocentric RGB image.
+
+    Args:
+        image: uint8 (H, W, 3) RGB, north up, spanning ``view × view`` cells. H and W
+            should be multiples of ``view``; other sizes are resized first.
+        view: the number of cells along each side.
+    """
+    if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+        raise ValueError(
+            f"image must be uint8 (H, W, 3) RGB, got {image.dtype} of shape {image.shape}"
+        )
+    if view < 1:
+        raise ValueError(f"view must be ≥ 1, got {view}")
+    h, w = image.shape[:2]
+    ppt = max(4, round(min(h, w) / view))
+    if h != w or h != ppt * view:
+        image = cv2.resize(image, (ppt * view, ppt * view), interpolation=cv2.INTER_AREA)
+    labels = label_pixels(image).reshape(view, ppt, view, ppt)
+    outer = max(1, ppt // 8)
+    inner = ppt // 4
+    ring = labels[:, outer : ppt - outer, :, outer : ppt - outer]
+    core = labels[:, inner : ppt - inner, :, inner : ppt - inner]
+    n_ring = (ppt - 2 * outer) ** 2
+    n_core = (ppt - 2 * inner) ** 2
+    goal = (ring == Tile.GOAL).sum(axis=(1, 3)) >= GOAL_FRACTION * n_ring
+    agent = (ring == Tile.AGENT).sum(axis=(1, 3)) >= AGENT_FRACTION * n_ring
+    wall = (core == Tile.WALL).sum(axis=(1, 3)) >= WALL_FRACTION * n_core
+    tiles = np.where(wall, np.int8(Tile.WALL), np.int8(Tile.FLOOR))
+    tiles[agent] = Tile.AGENT
+    tiles[goal] = Tile.GOAL
+    tiles[view // 2, view // 2] = Tile.SELF
+    return tiles
