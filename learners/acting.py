@@ -1,0 +1,123 @@
+"""Running a team of ``AgentPolicy`` networks: one decision step for every agent.
+
+``team_step`` is shared by the A3C workers (batches of env copies, gradients kept) and
+by ``PolicyAgent``, the adapter that plays the trained team in
+``learners.evaluate.evaluate`` (one env, no gradients). Both feed each receiver the
+senders' straight-through bits of the previous step through ``relay``, so that in
+training a receiver's loss reaches the sender's message head.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from learners.observations import observation_tensors
+from learners.policy import AgentPolicy, PolicyOutput, relay, sample_moves
+from mjnav.batch import BatchObs
+
+
+def team_step(
+    policies: Sequence[AgentPolicy] | nn.ModuleList,
+    obs: BatchObs,
+    hidden: Sequence[Tensor | None],
+    sent_bits: Sequence[Tensor] | None,
+    size: tuple[int, int],
+    generator: torch.Generator | None = None,
+) -> list[PolicyOutput]:
+    """Every agent's ``PolicyOutput`` for a batch of copies.
+
+    Args:
+        policies: one per agent.
+        obs: the batch backend's observations, agent-major inside each copy.
+        hidden: per agent GRU state (B, core) or None.
+        sent_bits: per agent (B, bits) bits sent on the previous step, zeroed for copies
+            that started a new episode; None on the first step (then ``obs.messages``,
+            all zeros, is read as is).
+        size: maze (H, W), to scale positions.
+    """
+    relayed: list[Tensor | None] = [None] * len(policies)
+    if obs.messages is not None and sent_bits is not None:
+        received = torch.from_numpy(obs.messages).float().transpose(0, 1)  # (N, B, N-1, bits)
+        relayed = list(relay(sent_bits, received))
+    outputs = []
+    for i, policy in enumerate(policies):
+        agent_obs: dict[str, np.ndarray] = {"tiles": obs.tiles[:, i]}
+        if obs.messages is not None:
+            agent_obs["messages"] = obs.messages[:, i]
+        if obs.position is not None:
+            agent_obs["position"] = obs.position[:, i]
+        batch = observation_tensors(agent_obs, size)
+        outputs.append(policy(batch, hidden[i], messages=relayed[i], generator=generator))
+    return outputs
+
+
+def stack_observations(
+    observations: dict[str, dict[str, np.ndarray]], agents: Sequence[str]
+) -> BatchObs:
+    """A PettingZoo observation dict as a batch of one copy."""
+
+    def stacked(key: str) -> np.ndarray | None:
+        if key not in observations[agents[0]]:
+            return None
+        return np.stack([observations[a][key] for a in agents])[None]
+
+    tiles = stacked("tiles")
+    assert tiles is not None
+    return BatchObs(tiles, stacked("messages"), stacked("position"))
+
+
+class PolicyAgent:
+    """The trained team as a ``learners.evaluate.EpisodePolicy`` (one env).
+
+    Args:
+        policies: one ``AgentPolicy`` per agent (put in eval mode: greedy messages and
+            abstraction).
+        agents: the env's agent names, in policy order.
+        size: maze (H, W).
+        greedy: take the most likely move instead of sampling it.
+        generator: drives move sampling when not greedy.
+    """
+
+    def __init__(
+        self,
+        policies: Sequence[AgentPolicy] | nn.ModuleList,
+        agents: Sequence[str],
+        size: tuple[int, int],
+        greedy: bool = False,
+        generator: torch.Generator | None = None,
+    ):
+        self.policies = policies
+        self.agents = list(agents)
+        self.size = size
+        self.greedy = greedy
+        self.generator = generator
+        self.reset(None, {})
+
+    def reset(self, layout: Any, infos: dict[str, dict[str, Any]]) -> None:
+        self.hidden = [p.initial_state(1) for p in self.policies]
+        self.sent: list[Tensor] | None = None
+
+    @torch.no_grad()
+    def act(
+        self, observations: dict[str, dict[str, np.ndarray]], infos: dict[str, dict[str, Any]]
+    ) -> dict[str, Any]:
+        obs = stack_observations(observations, self.agents)
+        outputs = team_step(self.policies, obs, self.hidden, self.sent, self.size, self.generator)
+        self.hidden = [out.hidden for out in outputs]
+        actions: dict[str, Any] = {}
+        for agent, out in zip(self.agents, outputs, strict=True):
+            if self.greedy:
+                move = int(out.move_logits.argmax(-1).item())
+            else:
+                move = int(sample_moves(out.move_logits, self.generator).item())
+            actions[agent] = {"move": move}
+            if out.message_bits is not None:
+                actions[agent]["message"] = out.message_bits[0].numpy().astype(np.uint8)
+        if outputs[0].message_bits is not None:
+            self.sent = [out.message_bits for out in outputs]
+        return actions

@@ -1,0 +1,49 @@
+"""Adam whose moment estimates live in shared memory, for asynchronous A3C workers.
+
+Every worker steps the same optimizer on the same shared parameters (Hogwild-style,
+as in Mnih et al. 2016): the state is created eagerly and moved to shared memory
+before the workers start, so their updates accumulate into one set of moments.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import torch
+from torch import nn
+
+
+class SharedAdam(torch.optim.Adam):
+    """``torch.optim.Adam`` with eager, shared state (defaults: the paper's settings)."""
+
+    def __init__(
+        self,
+        params: Iterable[nn.Parameter],
+        lr: float = 1e-4,
+        betas: tuple[float, float] = (0.9, 0.999),
+        eps: float = 1e-8,
+    ):
+        # foreach=False: the single-tensor path updates each state tensor in place,
+        # which is what keeps them shared.
+        super().__init__(params, lr=lr, betas=betas, eps=eps, foreach=False)
+        for group in self.param_groups:
+            for p in group["params"]:
+                state = self.state[p]
+                state["step"] = torch.zeros(())
+                state["exp_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+                state["exp_avg_sq"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+        self.share_memory()
+
+    def share_memory(self) -> None:
+        for state in self.state.values():
+            for value in state.values():
+                value.share_memory_()
+
+    def parameters(self) -> list[torch.Tensor]:
+        """The optimised parameters in construction order (the order workers copy grads in)."""
+        return [p for group in self.param_groups for p in group["params"]]
+
+    def load_state_dict(self, state_dict: dict) -> None:  # type: ignore[override]
+        """Load a saved state (before the workers start) and share the loaded tensors."""
+        super().load_state_dict(state_dict)
+        self.share_memory()

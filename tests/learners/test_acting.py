@@ -1,0 +1,52 @@
+"""A team's decision step on the batch backend, and the trained team in ``evaluate``."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+import mjnav
+from learners.acting import PolicyAgent, stack_observations, team_step
+from learners.evaluate import evaluate
+from learners.policy import PolicyConfig, make_policies
+from mjnav.batch import BatchGridWorld
+from mjnav.config import NavConfig
+
+torch.set_num_threads(1)
+ENV = NavConfig(size=(9, 9), view=5, comm_bits=3, max_steps=12)
+POLICY = PolicyConfig(view=5, comm_bits=3, hidden=8, encoder_layers=2, core_size=16, head_hidden=8)
+
+
+def test_two_steps_on_the_batch_backend_connect_sender_and_receiver():
+    torch.manual_seed(0)
+    policies = make_policies(POLICY)
+    env = BatchGridWorld(ENV, num_envs=3)
+    obs = env.reset(0)
+    hidden = [p.initial_state(3) for p in policies]
+    first = team_step(policies, obs, hidden, None, ENV.size)
+    bits = torch.stack([o.message_bits for o in first], 1).detach().numpy().astype(np.uint8)
+    result = env.step(np.zeros((3, 2), np.int64), bits)
+    sent = [o.message_bits for o in first]
+    second = team_step(policies, result.obs, [o.hidden for o in first], sent, ENV.size)
+    assert [o.move_logits.shape for o in second] == [(3, 4), (3, 4)]
+    second[1].move_value.sum().backward()  # robot_1's critic, one step later
+    assert policies[0].message_head.policy.weight.grad.abs().sum() > 0
+
+
+def test_stack_observations_is_a_batch_of_one():
+    env = mjnav.parallel_env(config=ENV)
+    obs, _ = env.reset(seed=1)
+    batch = stack_observations(obs, env.possible_agents)
+    assert batch.tiles.shape == (1, 2, 5, 5)
+    assert batch.messages.shape == (1, 2, 1, 3) and batch.position is None
+
+
+def test_policy_agent_plays_evaluation_episodes():
+    torch.manual_seed(0)
+    policies = make_policies(POLICY).eval()
+    env = mjnav.parallel_env(config=ENV)
+    agent = PolicyAgent(policies, env.possible_agents, ENV.size, greedy=False,
+                        generator=torch.Generator().manual_seed(0))  # fmt: skip
+    results = evaluate(env, agent, episodes=2, seed=0)
+    assert results["episode_length"].mean <= 12
+    assert 0.0 <= results["team_success"].mean <= 1.0
