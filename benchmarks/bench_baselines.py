@@ -37,8 +37,15 @@ def main() -> None:
             policy = make_baseline(name, env.possible_agents, 0, np.random.default_rng(0))
             start = time.perf_counter()
             m = evaluate(env, policy, args.episodes, seed=0)
-            keys = ("team_success", "agent_success", "spl", "timeout", "episode_length",
-                    "collisions", "reward")
+            keys = (
+                "team_success",
+                "agent_success",
+                "spl",
+                "timeout",
+                "episode_length",
+                "collisions",
+                "reward",
+            )
             lines.append(f"| {name} | {density} | " + " | ".join(str(m[k]) for k in keys) + " |")
             print(lines[-1], f"({time.perf_counter() - start:.0f} s)", flush=True)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

@@ -137,11 +137,20 @@ def coerce(key: str, value: Any, annotation: Any) -> Any:
     if origin in (typing.Union, types.UnionType):
         if value is None and type(None) in args:
             return None
-        inner = [a for a in args if a is not type(None)]
-        return coerce(key, value, inner[0])
+        errors = []
+        for member in (a for a in args if a is not type(None)):
+            try:
+                return coerce(key, value, member)
+            except ConfigError as exc:
+                errors.append(str(exc).split("expected ", 1)[-1])
+        raise ConfigError(f"{key}={value!r} has the wrong type: expected {' or '.join(errors)}")
     if origin is tuple:
         if key == "size" and _is_int(value):
             value = (value, value)
+        if len(args) == 2 and args[1] is Ellipsis:
+            if not isinstance(value, (tuple, list)):
+                raise ConfigError(f"{key}={value!r} has the wrong type: expected a list")
+            return tuple(coerce(key, v, args[0]) for v in value)
         if not isinstance(value, (tuple, list)) or len(value) != len(args):
             raise ConfigError(f"{key}={value!r} has the wrong type: expected {len(args)} values")
         return tuple(coerce(key, v, a) for v, a in zip(value, args, strict=True))
