@@ -26,26 +26,41 @@ __all__ = [
     "parallel_env",
 ]
 
-BACKENDS = ("grid",)
+BACKENDS = ("grid", "mujoco")
 
 
 def parallel_env(
     backend: str = "grid",
     config: NavConfig | None = None,
     render_mode: str | None = None,
+    physics: Any = None,
     **overrides: Any,
 ) -> CoopNavEnv:
     """The cooperative navigation env as a PettingZoo ``ParallelEnv``.
 
     Args:
-        backend: ``"grid"`` (the fast GridWorld twin).
+        backend: ``"grid"`` (the fast GridWorld twin) or ``"mujoco"`` (the physics twin).
         config: a full ``NavConfig``; keyword ``overrides`` replace its fields.
         render_mode: None or ``"rgb_array"``.
+        physics: a full ``mjnav.physics.config.PhysicsConfig`` (mujoco only); keyword
+            overrides that name its fields replace them.
     """
     if backend not in BACKENDS:
         raise ConfigError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
+    # PhysicsConfig lives in a module that does not import MuJoCo.
+    from mjnav.physics.config import PHYSICS_KEYS, PhysicsConfig, split_overrides
+
+    nav_keys, phys_keys = split_overrides(overrides, backend)
+    if physics is not None and backend != "mujoco":
+        raise ConfigError(f"physics= needs backend='mujoco', got {backend!r}")
     base = {} if config is None else {k: getattr(config, k) for k in config.__dataclass_fields__}
-    cfg = NavConfig.from_dict({**base, **overrides})
+    cfg = NavConfig.from_dict({**base, **nav_keys})
+    if backend == "mujoco":
+        from mjnav.physics.backend import MujocoBackend
+
+        pbase = {} if physics is None else {k: getattr(physics, k) for k in PHYSICS_KEYS}
+        pcfg = PhysicsConfig.from_dict({**pbase, **phys_keys})
+        return CoopNavEnv(cfg, MujocoBackend(cfg, pcfg), render_mode=render_mode)
     from mjnav.grid_backend import GridBackend
 
     return CoopNavEnv(cfg, GridBackend(cfg), render_mode=render_mode)
@@ -55,9 +70,10 @@ def env(
     backend: str = "grid",
     config: NavConfig | None = None,
     render_mode: str | None = None,
+    physics: Any = None,
     **overrides: Any,
 ):
     """The AEC form of ``parallel_env`` (PettingZoo's ``parallel_to_aec``)."""
     from pettingzoo.utils.conversions import parallel_to_aec
 
-    return parallel_to_aec(parallel_env(backend, config, render_mode, **overrides))
+    return parallel_to_aec(parallel_env(backend, config, render_mode, physics, **overrides))

@@ -7,6 +7,7 @@ this class go here, the rest to ``mjnav.config.NavConfig``; both go through
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -103,3 +104,37 @@ def _check(ok: bool, key: str, value: object, expected: str) -> None:
 
 
 PHYSICS_KEYS = frozenset(PhysicsConfig.__dataclass_fields__)
+
+
+def split_overrides(
+    overrides: Mapping[str, Any], backend: str
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Split ``parallel_env`` keyword overrides into NavConfig and PhysicsConfig keys.
+
+    Keys neither class knows stay with the NavConfig part for other backends (its
+    ``from_dict`` names them); for ``mujoco`` the error names both classes.
+
+    Raises:
+        ConfigError: an unknown key (with the closest known one) for ``mujoco``, or
+            physics keys given to another backend.
+    """
+    from mjnav.config import NavConfig
+
+    nav_fields = set(NavConfig.__dataclass_fields__)
+    if backend == "mujoco":
+        known = sorted(nav_fields | PHYSICS_KEYS)
+        for key in overrides:
+            if key not in known:
+                close = difflib.get_close_matches(key, known, n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                raise ConfigError(
+                    f"unknown NavConfig or PhysicsConfig key {key!r}{hint}; "
+                    f"known keys: {', '.join(known)}"
+                )
+    phys = {k: v for k, v in overrides.items() if k in PHYSICS_KEYS}
+    nav = {k: v for k, v in overrides.items() if k not in PHYSICS_KEYS}
+    if phys and backend != "mujoco":
+        raise ConfigError(
+            f"{', '.join(sorted(phys))}: physics settings need backend='mujoco', got {backend!r}"
+        )
+    return nav, phys
