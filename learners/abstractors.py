@@ -40,7 +40,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from learners.gumbel import gumbel_softmax_st
+from learners.gumbel import binary_gumbel_st
 from learners.rgcn import RGCN
 
 
@@ -135,8 +135,7 @@ class MLPAbstractor(nn.Module):
         """Hard 0/1 keep decisions with straight-through gradients (batch, E)."""
         if not self.training:
             return (scores > 0).to(scores.dtype)
-        logits = torch.stack([scores, torch.zeros_like(scores)], dim=-1)  # (keep, drop)
-        return gumbel_softmax_st(logits, self.tau, generator)[..., 0]
+        return binary_gumbel_st(scores, self.tau, generator)  # Gumbel-softmax on (keep, drop)
 
     def forward(
         self,

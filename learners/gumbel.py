@@ -46,6 +46,24 @@ def gumbel_softmax_st(
     return straight_through(torch.softmax(noisy / tau, dim=-1))
 
 
+def binary_gumbel_st(
+    scores: Tensor, tau: float = 1.0, generator: torch.Generator | None = None
+) -> Tensor:
+    """Hard straight-through keep (1) / drop (0) decisions from keep-vs-drop scores.
+
+    The same estimator as ``gumbel_softmax_st`` on the logits (score, 0), computed
+    without the pair axis: the difference of two Gumbels is Logistic(0, 1), so the
+    keep probability is sigmoid(score) and the relaxation sigmoid((score + ℓ) / tau).
+    """
+    if not tau > 0:
+        raise ValueError(f"tau={tau!r} is invalid: expected a positive temperature")
+    u = torch.rand(scores.shape, generator=generator, dtype=scores.dtype, device=scores.device)
+    logistic = torch.log(u + _TINY) - torch.log1p(-u + _TINY)
+    soft = torch.sigmoid((scores + logistic) / tau)
+    hard = (soft > 0.5).to(soft.dtype)
+    return hard - soft.detach() + soft
+
+
 def bit_table(bits: int, like: Tensor | None = None) -> Tensor:
     """float (2^bits, bits): row s is the binary code of symbol s, most significant bit first."""
     if isinstance(bits, bool) or not isinstance(bits, int) or not 1 <= bits <= 16:

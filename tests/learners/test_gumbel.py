@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from learners.gumbel import (
+    binary_gumbel_st,
     bit_table,
     bits_to_symbols,
     gumbel_softmax_st,
@@ -37,6 +38,18 @@ def test_frequencies_follow_the_softmax():
     logits = torch.log(torch.tensor([0.1, 0.3, 0.6])).expand(20000, 3)
     sample = gumbel_softmax_st(logits, generator=torch.Generator().manual_seed(1))
     assert torch.allclose(sample.mean(0), torch.tensor([0.1, 0.3, 0.6]), atol=0.015)
+
+
+def test_binary_sampler_is_the_two_class_gumbel_softmax():
+    scores = torch.tensor([-1.0, 0.0, 2.0]).expand(20000, 3).clone().requires_grad_(True)
+    keep = binary_gumbel_st(scores, tau=0.7, generator=torch.Generator().manual_seed(2))
+    assert set(keep.detach().unique().tolist()) <= {0.0, 1.0}
+    assert torch.allclose(keep.mean(0), torch.sigmoid(scores[0]), atol=0.015)
+    two_class = torch.stack([scores, torch.zeros_like(scores)], -1)
+    reference = gumbel_softmax_st(two_class, generator=torch.Generator().manual_seed(3))[..., 0]
+    assert torch.allclose(reference.mean(0), keep.mean(0), atol=0.02)
+    keep.sum().backward()
+    assert torch.all(scores.grad >= 0) and scores.grad.sum() > 0
 
 
 def test_a_generator_makes_samples_reproducible():
