@@ -1,0 +1,70 @@
+"""Run the grid and mujoco backends side by side on the same layouts and actions."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+import mjnav
+
+
+@dataclass
+class LockstepStats:
+    steps: int = 0
+    same_cells: int = 0
+    tiles: int = 0
+    tiles_right: int = 0
+    outcomes: dict[str, int] = field(default_factory=dict)
+    mismatches: list[str] = field(default_factory=list)
+
+    @property
+    def agreement(self) -> float:
+        return self.same_cells / max(self.steps, 1)
+
+    @property
+    def perception(self) -> float:
+        return self.tiles_right / max(self.tiles, 1)
+
+
+def run_lockstep(
+    seeds: range,
+    density: float,
+    steps: int,
+    size: int = 15,
+    stats: LockstepStats | None = None,
+    **physics,
+) -> LockstepStats:
+    """For each seed: same layout, same random moves on both backends; count agreement."""
+    stats = stats or LockstepStats()
+    grid = mjnav.parallel_env("grid", size=size, density=density, max_steps=steps)
+    phys = mjnav.parallel_env("mujoco", size=size, density=density, max_steps=steps, **physics)
+    for seed in seeds:
+        grid.reset(seed=seed)
+        obs, _ = phys.reset(seed=seed)
+        assert grid.layout == phys.layout
+        rng = np.random.default_rng(seed)
+        for t in range(steps):
+            actions = {a: int(rng.integers(4)) for a in grid.agents}
+            grid.step(actions)
+            obs, _, term, trunc, info = phys.step(actions)
+            stats.steps += 1
+            if grid.positions == phys.positions:
+                stats.same_cells += 1
+            else:
+                stats.mismatches.append(
+                    f"seed {seed} step {t}: grid {grid.positions} mujoco {phys.positions} {[info[a]['outcome'] for a in info]}"
+                )
+            for a in info:
+                stats.outcomes[info[a]["outcome"]] = stats.outcomes.get(info[a]["outcome"], 0) + 1
+                stats.tiles += obs[a]["tiles"].size
+                stats.tiles_right += int((obs[a]["tiles"] == info[a]["tiles_true"]).sum())
+            if not phys.agents or not grid.agents:
+                break
+            if grid.positions != phys.positions:
+                # The worlds have diverged: count the rest of this run as disagreeing.
+                stats.steps += steps - t - 1
+                break
+    grid.close()
+    phys.close()
+    return stats

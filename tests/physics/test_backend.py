@@ -1,0 +1,194 @@
+"""The MuJoCo backend: model building, single moves, the movement rules, faults, API."""
+
+import math
+
+import numpy as np
+import pytest
+
+import mjnav
+from mjnav.config import ConfigError, NavConfig
+from mjnav.maze import Layout, generate_layout
+from mjnav.physics.arena import ArenaBuilder
+from mjnav.physics.backend import MujocoBackend
+from mjnav.physics.config import PhysicsConfig
+from mjnav.physics.frames import cell_center
+from mjnav.physics.mj import mujoco
+
+OPEN = Layout.from_text(
+    """
+    #######
+    #.....#
+    #..0..#
+    #.....#
+    #....G#
+    #######
+    """
+)
+
+
+def backend_for(layout: Layout, **physics) -> MujocoBackend:
+    nav = NavConfig(size=layout.shape, n_agents=layout.n_agents)
+    backend = MujocoBackend(nav, PhysicsConfig(**physics))
+    backend.reset(layout)
+    return backend
+
+
+def test_model_compiles_for_random_layouts():
+    rng = np.random.default_rng(3)
+    for density in (0.0, 0.15, 0.25):
+        for n_agents in (1, 2, 4):
+            layout = generate_layout((11, 13), density, n_agents, rng)
+            root = ArenaBuilder(layout, PhysicsConfig(), view=7).mjcf_model
+            model = mujoco.MjModel.from_xml_string(root.to_xml_string())
+            assert model.nu == 2 * n_agents
+            assert model.ncam == 1 + 2 * n_agents
+
+
+@pytest.mark.parametrize("move", [0, 1, 2, 3])
+def test_each_direction_moves_one_cell_and_stops_within_tolerance(move):
+    backend = backend_for(OPEN)
+    start = OPEN.starts[0]
+    new, collisions, extra = backend.execute([start], [move], [False])
+    expected = (start[0] + (-1, 1, 0, 0)[move], start[1] + (0, 0, -1, 1)[move])
+    assert new == [expected] and collisions == [0]
+    assert extra[0]["outcome"] == "moved"
+    x, y, _ = extra[0]["pose"]
+    cx, cy = cell_center(expected, OPEN.shape[0], 0.5)
+    assert math.hypot(x - cx, y - cy) < PhysicsConfig().position_tolerance
+    backend.close()
+
+
+def test_blocked_move_ends_in_the_origin_cell():
+    layout = Layout.from_text(
+        """
+        #####
+        #0#G#
+        #...#
+        #####
+        """
+    )
+    backend = backend_for(layout)
+    for move in (0, 2, 3):  # wall above, left and right
+        new, collisions, extra = backend.execute([(1, 1)], [move], [False])
+        assert new == [(1, 1)] and collisions == [1]
+        assert extra[0]["outcome"] == "declined_wall"
+    backend.close()
+
+
+def test_bump_into_unseen_wall_returns_to_origin():
+    layout = Layout.from_text(
+        """
+        #####
+        #0#G#
+        #...#
+        #####
+        """
+    )
+    backend = backend_for(layout)
+    # Blind the robot: its tiles say floor everywhere, so it drives into the wall.
+    backend._tiles = [np.zeros((7, 7), dtype=np.int8)]
+    new, collisions, extra = backend.execute([(1, 1)], [3], [False])
+    assert new == [(1, 1)] and collisions == [1]
+    assert extra[0]["outcome"] == "bumped_returned"
+    x, y, _ = extra[0]["pose"]
+    cx, cy = cell_center((1, 1), layout.shape[0], 0.5)
+    assert math.hypot(x - cx, y - cy) < 0.05
+    backend.close()
+
+
+def test_two_robots_targeting_one_cell_both_stay():
+    layout = Layout.from_text(
+        """
+        #######
+        #0.1..#
+        #....G#
+        #######
+        """
+    )
+    backend = backend_for(layout)
+    new, collisions, extra = backend.execute([(1, 1), (1, 3)], [3, 2], [False, False])
+    assert new == [(1, 1), (1, 3)] and collisions == [1, 1]
+    assert [e["outcome"] for e in extra] == ["blocked", "blocked"]
+    backend.close()
+
+
+def test_follower_enters_the_cell_its_leader_leaves():
+    layout = Layout.from_text(
+        """
+        #######
+        #01...#
+        #....G#
+        #######
+        """
+    )
+    backend = backend_for(layout)
+    new, collisions, extra = backend.execute([(1, 1), (1, 2)], [3, 3], [False, False])
+    assert new == [(1, 2), (1, 3)] and collisions == [0, 0]
+    backend.close()
+
+
+def test_robots_may_share_the_goal():
+    layout = Layout.from_text(
+        """
+        #####
+        #0G1#
+        #...#
+        #####
+        """
+    )
+    backend = backend_for(layout)
+    new, collisions, _ = backend.execute([(1, 1), (1, 3)], [3, 2], [False, False])
+    assert new == [(1, 2), (1, 2)] and collisions == [0, 0]
+    backend.close()
+
+
+def test_physics_fault_truncates_the_episode_for_all():
+    env = mjnav.parallel_env("mujoco", layout=OPEN.to_text(), n_agents=1, size=7)
+    env.reset(seed=0)
+    world = env.backend.world
+    world.data.qvel[:] = np.nan  # a diverged state: MuJoCo warns and resets it
+    _, _, term, trunc, info = env.step({"robot_0": 0})
+    assert trunc["robot_0"] and not term["robot_0"]
+    assert "physics diverged" in info["robot_0"]["physics_error"]
+    assert env.agents == []
+    env.close()
+
+
+def test_info_holds_pose_outcome_time_and_true_tiles():
+    env = mjnav.parallel_env("mujoco", size=9, return_image=True)
+    obs, _ = env.reset(seed=1)
+    assert obs["robot_0"]["image"].shape == (56, 56, 3)
+    obs, _, _, _, info = env.step({a: 0 for a in env.agents})
+    for agent in env.possible_agents:
+        assert len(info[agent]["pose"]) == 3
+        assert info[agent]["outcome"] in {"moved", "declined_wall", "blocked", "arrived"}
+        assert info[agent]["sim_time"] > 0
+        assert info[agent]["tiles_true"].shape == (7, 7)
+        assert obs[agent]["image"].dtype == np.uint8
+    env.close()
+
+
+def test_oracle_perception_reads_ground_truth():
+    env = mjnav.parallel_env("mujoco", size=9, perception="oracle")
+    env.reset(seed=2)
+    obs, _, _, _, info = env.step({a: 1 for a in env.agents})
+    for agent in env.possible_agents:
+        assert np.array_equal(obs[agent]["tiles"], info[agent]["tiles_true"])
+    env.close()
+
+
+def test_unknown_and_misplaced_keys_are_named():
+    with pytest.raises(ConfigError, match="'cel_size'.*did you mean 'cell_size'"):
+        mjnav.parallel_env("mujoco", cel_size=0.5)
+    with pytest.raises(ConfigError, match="cell_size.*backend='mujoco'"):
+        mjnav.parallel_env("grid", cell_size=0.5)
+    with pytest.raises(ConfigError, match="perception='lidar'"):
+        mjnav.parallel_env("mujoco", perception="lidar")
+
+
+def test_parallel_api_test_passes():
+    from pettingzoo.test import parallel_api_test
+
+    env = mjnav.parallel_env("mujoco", size=9, max_steps=40, comm_bits=6)
+    parallel_api_test(env, num_cycles=60)
+    env.close()

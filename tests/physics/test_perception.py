@@ -1,0 +1,64 @@
+"""Tile segmentation: rendered egocentric images against the ground-truth tiles."""
+
+import numpy as np
+import pytest
+
+from mjnav.config import NavConfig
+from mjnav.maze import generate_layout
+from mjnav.physics.backend import MujocoBackend
+from mjnav.physics.config import PhysicsConfig
+from mjnav.physics.mj import mujoco
+from mjnav.physics.perception import segment_tiles
+from mjnav.tiles import Tile
+
+
+def place(backend: MujocoBackend, offsets: list[tuple[float, float]], yaws: list[float]) -> None:
+    """Shift each robot from its start cell centre by (dx, dy) metres, with a yaw."""
+    world = backend.world
+    for adr, (dx, dy), yaw in zip(world.qpos_adr, offsets, yaws, strict=True):
+        world.data.qpos[adr : adr + 4] = (dx, dy, 0.0, yaw)
+    mujoco.mj_forward(world.model, world.data)
+
+
+@pytest.mark.parametrize("density", [0.15, 0.25])
+def test_segmentation_holds_off_centre_and_under_shading(density):
+    """Robots up to 10% of a cell off their centre, any heading: every tile right."""
+    rng = np.random.default_rng(7)
+    nav = NavConfig(size=(13, 13), n_agents=3, density=density)
+    backend = MujocoBackend(nav, PhysicsConfig())
+    wrong = total = 0
+    for _ in range(25):
+        layout = generate_layout(nav.size, density, nav.n_agents, rng)
+        backend.reset(layout)
+        for _ in range(4):
+            radius = rng.uniform(0.0, 0.05, size=nav.n_agents)  # ≤ 10% of 0.5 m
+            angle = rng.uniform(-np.pi, np.pi, size=nav.n_agents)
+            offsets = list(zip(radius * np.cos(angle), radius * np.sin(angle), strict=True))
+            place(backend, offsets, list(rng.uniform(-np.pi, np.pi, size=nav.n_agents)))
+            tiles, _ = backend.observe(list(layout.starts))
+            for seen, truth in zip(tiles, backend.true_tiles(list(layout.starts)), strict=True):
+                wrong += int((seen != truth).sum())
+                total += truth.size
+    backend.close()
+    assert wrong / total <= 0.001, f"{wrong} of {total} tiles wrong"
+
+
+def test_segment_tiles_on_a_synthetic_image():
+    view, ppt = 5, 8
+    image = np.full((view * ppt, view * ppt, 3), 200, np.uint8)  # floor
+    image[:ppt, :] = (40, 40, 48)  # a wall row to the north
+    image[3 * ppt : 4 * ppt, 0:ppt] = (40, 190, 60)  # the goal, south-west
+    image[ppt + 2 : 2 * ppt - 2, 3 * ppt + 2 : 4 * ppt - 2] = (220, 60, 50)  # a robot
+    tiles = segment_tiles(image, view)
+    assert (tiles[0] == Tile.WALL).all()
+    assert tiles[3, 0] == Tile.GOAL
+    assert tiles[1, 3] == Tile.AGENT
+    assert tiles[2, 2] == Tile.SELF
+    assert tiles.dtype == np.int8 and tiles.shape == (view, view)
+    # A darker rendering of the same scene (shading) reads the same.
+    assert np.array_equal(segment_tiles((image * 0.7).astype(np.uint8), view), tiles)
+
+
+def test_segment_tiles_rejects_bad_images():
+    with pytest.raises(ValueError, match="uint8"):
+        segment_tiles(np.zeros((56, 56), np.uint8), 7)
