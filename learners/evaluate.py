@@ -34,6 +34,16 @@ METRICS = (
 )
 
 
+class StepObserver(Protocol):
+    """Collects extra per-episode metrics while ``run_episode`` plays (see ``learners.transfer``)."""
+
+    def on_reset(self, env: CoopNavEnv, obs: dict, infos: dict) -> None: ...
+
+    def on_step(self, env: CoopNavEnv, actions: dict, obs: dict, infos: dict) -> None: ...
+
+    def metrics(self) -> dict[str, float]: ...
+
+
 class EpisodePolicy(Protocol):
     def reset(self, layout: Any, infos: dict[str, dict[str, Any]]) -> None: ...
 
@@ -69,16 +79,23 @@ def spl(success: bool, shortest: int, taken: int) -> float:
     return shortest / max(taken, shortest)
 
 
-def run_episode(env: CoopNavEnv, policy: EpisodePolicy, seed: int) -> dict[str, float]:
-    """One episode; returns the per-episode value of every metric in ``METRICS``."""
+def run_episode(
+    env: CoopNavEnv, policy: EpisodePolicy, seed: int, observer: StepObserver | None = None
+) -> dict[str, float]:
+    """One episode; the per-episode value of every metric in ``METRICS`` (and the observer's)."""
     obs, infos = env.reset(seed=seed)
     policy.reset(env.layout, infos)
+    if observer is not None:
+        observer.on_reset(env, obs, infos)
     agents = list(env.possible_agents)
     total = dict.fromkeys(agents, 0.0)
     collisions = 0
     truncated = False
     while env.agents:
-        obs, rewards, _, truncs, infos = env.step(policy.act(obs, infos))
+        actions = policy.act(obs, infos)
+        obs, rewards, _, truncs, infos = env.step(actions)
+        if observer is not None:
+            observer.on_step(env, actions, obs, infos)
         for a in agents:
             total[a] += rewards[a]
             collisions += infos[a]["collisions"]
@@ -88,7 +105,9 @@ def run_episode(env: CoopNavEnv, policy: EpisodePolicy, seed: int) -> dict[str, 
         spl(infos[a]["reached_goal"], infos[a]["shortest_path"], infos[a]["path_length"])
         for a in agents
     ]
+    extra = {} if observer is None else observer.metrics()
     return {
+        **extra,
         "reward": float(np.mean(list(total.values()))),
         "timeout": float(truncated),
         "team_success": float(all(arrived)),
@@ -105,15 +124,22 @@ def evaluate(
     episodes: int,
     seed: int = 0,
     progress: Callable[[Iterable[int]], Iterable[int]] | None = None,
+    observer: Callable[[], StepObserver] | None = None,
 ) -> dict[str, Estimate]:
-    """Run ``episodes`` episodes with seeds ``seed, seed+1, ...``; the estimates of every metric."""
+    """Run ``episodes`` episodes with seeds ``seed, seed+1, ...``; the estimates of every metric.
+
+    ``observer`` makes a fresh ``StepObserver`` per episode whose metrics are added.
+    """
     if episodes < 1:
         raise ValueError(f"episodes must be at least 1, got {episodes}")
     indices: Iterable[int] = range(episodes)
     if progress is not None:
         indices = progress(indices)
-    rows = [run_episode(env, policy, seed + k) for k in indices]
-    return {m: estimate(row[m] for row in rows) for m in METRICS}
+    rows = [
+        run_episode(env, policy, seed + k, None if observer is None else observer())
+        for k in indices
+    ]
+    return {m: estimate(row[m] for row in rows) for m in rows[0]}
 
 
 def to_json(results: dict[str, Estimate], meta: dict[str, Any]) -> dict[str, Any]:

@@ -154,6 +154,10 @@ def coerce(key: str, value: Any, annotation: Any) -> Any:
         if not isinstance(value, (tuple, list)) or len(value) != len(args):
             raise ConfigError(f"{key}={value!r} has the wrong type: expected {len(args)} values")
         return tuple(coerce(key, v, a) for v, a in zip(value, args, strict=True))
+    if origin is dict:
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{key}={value!r} has the wrong type: expected a table")
+        return dict(value)
     if annotation is bool:
         if not isinstance(value, bool):
             raise ConfigError(f"{key}={value!r} has the wrong type: expected true or false")

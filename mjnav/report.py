@@ -1,0 +1,250 @@
+"""Reports of a scenario run: Markdown tables and plots in the paper's form.
+
+Reads a run directory laid out by ``mjnav run`` (``<variant>/seed_<s>/metrics.csv``
+training curves and ``<variant>/seed_<s>/eval/<name>.json`` evaluations) and writes
+``report.md`` and ``plots/*.png`` into it:
+
+- ``curve_<metric>.png``: a metric of the periodic evaluations against training
+  steps, one line per variant, the mean over seeds with its 95% interval shaded
+  (Fig. 2 and 5a: average reward; Fig. 5b: timeout);
+- ``bars_<eval>.png``: average reward and timeout per variant for one evaluation
+  (Fig. 3: density 0.25; Fig. 4: per relation set).
+
+Across seeds, a table cell is the mean of the per-seed means ± 1.96·s/√n; with one
+seed it is that seed's mean ± its per-episode 95% interval.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import platform
+from collections import defaultdict
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+TABLE_METRICS = ("reward", "timeout", "team_success", "spl", "episode_length", "collisions")
+
+
+def read_curves(run_dir: Path) -> dict[str, dict[int, list[dict[str, float]]]]:
+    """variant → seed → rows of metrics.csv (floats)."""
+    curves: dict[str, dict[int, list[dict[str, float]]]] = defaultdict(dict)
+    for path in sorted(run_dir.glob("*/seed_*/metrics.csv")):
+        variant, seed = path.parts[-3], int(path.parts[-2].removeprefix("seed_"))
+        with path.open(newline="") as f:
+            rows = [{k: _float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+        if rows:
+            curves[variant][seed] = rows
+    return dict(curves)
+
+
+def read_evals(run_dir: Path) -> dict[str, dict[str, dict[int, dict[str, Any]]]]:
+    """eval name → variant → seed → the JSON of ``learners.evaluate.write_json``."""
+    evals: dict[str, dict[str, dict[int, dict[str, Any]]]] = defaultdict(lambda: defaultdict(dict))
+    for path in sorted(run_dir.glob("*/seed_*/eval/*.json")):
+        variant, seed = path.parts[-4], int(path.parts[-3].removeprefix("seed_"))
+        evals[path.stem][variant][seed] = json.loads(path.read_text())
+    return {k: dict(v) for k, v in evals.items()}
+
+
+def _float(value: str) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def across_seeds(per_seed: Sequence[dict[str, Any]], metric: str) -> tuple[float, float, int]:
+    """Mean and 95% half-width of a metric over seeds (see the module docstring)."""
+    values = [s["metrics"][metric] for s in per_seed if metric in s["metrics"]]
+    if not values:
+        return math.nan, math.nan, 0
+    means = np.array([v["mean"] for v in values], dtype=float)
+    if len(means) == 1:
+        ci = values[0].get("ci95")
+        return float(means[0]), math.nan if ci is None else float(ci), 1
+    return float(means.mean()), float(1.96 * means.std(ddof=1) / math.sqrt(len(means))), len(means)
+
+
+def fmt(mean: float, ci: float) -> str:
+    if math.isnan(mean):
+        return "–"
+    return f"{mean:.3f}" if math.isnan(ci) else f"{mean:.3f} ± {ci:.3f}"
+
+
+def curve_stats(
+    per_seed: dict[int, list[dict[str, float]]], metric: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Steps, mean and 95% half-width of a metric at the steps every seed evaluated."""
+    steps = sorted(set.intersection(*[{r["step"] for r in rows} for rows in per_seed.values()]))
+    table = np.array(
+        [
+            [next(r[metric] for r in rows if r["step"] == s) for s in steps]
+            for rows in per_seed.values()
+        ]
+    )
+    mean = table.mean(axis=0)
+    ci = (
+        1.96 * table.std(axis=0, ddof=1) / math.sqrt(len(table))
+        if len(table) > 1
+        else np.zeros_like(mean)
+    )
+    return np.array(steps), mean, ci
+
+
+def plot_curves(curves: dict, metric: str, path: Path, title: str) -> bool:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 3.6), dpi=100)
+    drawn = False
+    for variant, per_seed in curves.items():
+        if not all(metric in rows[0] for rows in per_seed.values()):
+            continue
+        steps, mean, ci = curve_stats(per_seed, metric)
+        if steps.size == 0:
+            continue
+        ax.plot(steps, mean, marker="o", markersize=3, label=f"{variant} ({len(per_seed)} seeds)")
+        ax.fill_between(steps, mean - ci, mean + ci, alpha=0.2)
+        drawn = True
+    if drawn:
+        ax.set_xlabel("training steps (decision steps over all env copies)")
+        ax.set_ylabel(metric.replace("_", " "))
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path)
+    plt.close(fig)
+    return drawn
+
+
+def plot_bars(per_variant: dict[str, dict[int, dict]], path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    variants = list(per_variant)
+    fig, axes = plt.subplots(1, 2, figsize=(7, 3.2), dpi=100)
+    for ax, metric in zip(axes, ("reward", "timeout"), strict=True):
+        stats = [across_seeds(list(per_variant[v].values()), metric) for v in variants]
+        means = [s[0] for s in stats]
+        errs = [0.0 if math.isnan(s[1]) else s[1] for s in stats]
+        ax.bar(variants, means, yerr=errs, capsize=4, color="#4c72b0")
+        ax.set_title(f"{'average reward' if metric == 'reward' else 'timeout'}")
+        ax.grid(axis="y", alpha=0.3)
+        ax.tick_params(axis="x", labelrotation=20)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def write_report(
+    run_dir: str | Path,
+    title: str = "",
+    description: str = "",
+    curves_metrics: Sequence[str] = ("reward", "timeout"),
+    bars: Sequence[str] = (),
+    command: str = "",
+    extra: str = "",
+) -> Path:
+    """Write ``report.md`` and ``plots/`` for a run directory; returns the report's path."""
+    run_dir = Path(run_dir)
+    curves, evals = read_curves(run_dir), read_evals(run_dir)
+    lines = [f"# {title or run_dir.name}", ""]
+    if description:
+        lines += [description.strip(), ""]
+    lines += [
+        f"- Command: `{command}`" if command else "",
+        f"- Hardware: {platform.machine()}, {_cpus()} CPU cores, {platform.system()} "
+        f"(Python {platform.python_version()})",
+        "",
+    ]
+    lines += _budget(run_dir)
+    if curves:
+        lines += ["## Training curves (periodic evaluations)", ""]
+        for metric in curves_metrics:
+            png = run_dir / "plots" / f"curve_{metric}.png"
+            if plot_curves(curves, metric, png, f"{metric.replace('_', ' ')} vs training steps"):
+                lines += [f"![{metric}](plots/{png.name})", ""]
+        lines += _final_table(curves)
+    for name, per_variant in evals.items():
+        lines += [f"## Evaluation `{name}`", ""]
+        meta = next(iter(next(iter(per_variant.values())).values()))
+        lines += [_eval_meta(meta), ""]
+        lines += _eval_table(per_variant)
+        if name in bars:
+            png = run_dir / "plots" / f"bars_{name}.png"
+            plot_bars(per_variant, png, f"{title}: {name}")
+            lines += ["", f"![{name}](plots/{png.name})"]
+        lines.append("")
+    if extra:
+        lines += [extra.strip(), ""]
+    path = run_dir / "report.md"
+    path.write_text("\n".join(lines).replace("\n\n\n", "\n\n") + "\n")
+    return path
+
+
+def _cpus() -> int:
+    import os
+
+    return os.cpu_count() or 0
+
+
+def _budget(run_dir: Path) -> list[str]:
+    configs = sorted(run_dir.glob("*/seed_*/config.json"))
+    if not configs:
+        return []
+    data = json.loads(configs[0].read_text())
+    train = data.get("a3c") or data.get("train") or {}
+    keys = [k for k in ("total_steps", "workers", "envs_per_worker", "t_max", "lr") if k in train]
+    budget = ", ".join(f"{k} {train[k]}" for k in keys)
+    return [f"- Budget per run: {budget}" if budget else "", ""]
+
+
+def _final_table(curves: dict) -> list[str]:
+    lines = ["Last periodic evaluation of each run (mean over seeds ± 95% CI):", "",
+             "| variant | seeds | steps | reward | timeout | team success | SPL | wall s |",
+             "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for variant, per_seed in curves.items():
+        last = [rows[-1] for rows in per_seed.values()]
+        cells = []
+        for m in ("reward", "timeout", "team_success", "spl"):
+            vals = np.array([r.get(m, math.nan) for r in last])
+            ci = 1.96 * vals.std(ddof=1) / math.sqrt(len(vals)) if len(vals) > 1 else math.nan
+            cells.append(fmt(float(vals.mean()), float(ci)))
+        steps = int(np.mean([r["step"] for r in last]))
+        wall = np.mean([r.get("wall_seconds", math.nan) for r in last])
+        lines.append(
+            f"| {variant} | {len(last)} | {steps:,} | " + " | ".join(cells) + f" | {wall:.0f} |"
+        )
+    return lines + [""]
+
+
+def _eval_meta(meta: dict[str, Any]) -> str:
+    env = meta.get("env", {})
+    parts = [f"backend {meta.get('backend', '?')}"]
+    if "physics" in meta and meta["physics"]:
+        parts.append("physics " + ", ".join(f"{k}={v}" for k, v in meta["physics"].items()))
+    parts += [f"{k} {env[k]}" for k in ("size", "density", "max_steps") if k in env]
+    parts.append(f"{meta.get('episodes', '?')} episodes per seed")
+    return "Setting: " + "; ".join(str(p) for p in parts) + "."
+
+
+def _eval_table(per_variant: dict[str, dict[int, dict]]) -> list[str]:
+    header = "| variant | seeds | " + " | ".join(m.replace("_", " ") for m in TABLE_METRICS) + " |"
+    lines = [header, "|" + "---|" * (len(TABLE_METRICS) + 2)]
+    for variant, per_seed in per_variant.items():
+        cells = [fmt(*across_seeds(list(per_seed.values()), m)[:2]) for m in TABLE_METRICS]
+        lines.append(f"| {variant} | {len(per_seed)} | " + " | ".join(cells) + " |")
+    return lines
