@@ -76,9 +76,9 @@
   </worldbody>
 
   <actuator>
-    <velocity name="left_motor" joint="left_wheel_joint" kv="1.0" ctrlrange="-50 50"
-              forcerange="-0.5 0.5"/>
-    <velocity name="right_motor" joint="right_wheel_joint" kv="1.0" ctrlrange="-50 50"
-              forcerange="-0.5 0.5"/>
+    <velocity name="left_motor" joint="left_wheel_joint" kv="1.0" ctrlrange="-80 80"
+              forcerange="-0.7 0.7"/>
+    <velocity name="right_motor" joint="right_wheel_joint" kv="1.0" ctrlrange="-80 80"
+              forcerange="-0.7 0.7"/>
   </actuator>
 </mujoco>

@@ -34,6 +34,8 @@ class ArenaBuilder:
         root.option.timestep = config.timestep
         root.option.integrator = "implicitfast"
         root.visual.quality.shadowsize = 0
+        # No multisampling: resolving it costs more than drawing a 56 px frame.
+        root.visual.quality.offsamples = 0
         root.visual.__getattr__("global").offwidth = MAX_RENDER_SIZE
         root.visual.__getattr__("global").offheight = MAX_RENDER_SIZE
         root.visual.headlight.ambient = [0.35, 0.35, 0.35]
@@ -75,7 +77,8 @@ class ArenaBuilder:
             "geom",
             name=K.FLOOR_GEOM,
             type="plane",
-            size=[w * cs / 2, h * cs / 2, 0.1],
+            # The third size is the spacing of the plane's render grid: one quad is enough.
+            size=[w * cs / 2, h * cs / 2, max(h, w) * cs],
             pos=[w * cs / 2, h * cs / 2, 0.0],
             material="floor",
             contype=K.FLOOR_BIT,

@@ -28,9 +28,9 @@ class PhysicsConfig:
     """Side of one grid cell, in metres."""
     wall_height: float = 0.25
     """Height of the wall boxes, in metres."""
-    timestep: float = 0.005
+    timestep: float = 0.01
     """Physics time step, in seconds."""
-    control_every: int = 4
+    control_every: int = 2
     """Physics steps per controller update (the controller runs at 1 / (timestep * this))."""
     px_per_tile: int = 8
     """Egocentric camera pixels per cell; the image is (view * px, view * px)."""
@@ -40,15 +40,15 @@ class PhysicsConfig:
     """``camera``: tiles segmented from each robot's image; ``oracle``: ground-truth tiles."""
     return_image: bool = False
     """Add each robot's egocentric RGB image to its observation as ``image``."""
-    max_wheel_speed: float = 45.0
-    """Wheel speed limit, in rad/s (wheel radius 0.04 m: 1.8 m/s)."""
-    max_accel: float = 6.0
-    """Planned deceleration when approaching a target, in m/s²."""
-    max_turn_rate: float = 14.0
+    max_wheel_speed: float = 60.0
+    """Wheel speed limit, in rad/s (wheel radius 0.04 m: 2.4 m/s)."""
+    max_accel: float = 8.0
+    """Acceleration limit of the speed ramp, in m/s² (the wheels' traction allows about 11)."""
+    max_turn_rate: float = 20.0
     """Turn-in-place yaw rate limit, in rad/s."""
     position_tolerance: float = 0.025
     """A move ends when the robot is this close to the cell centre, in metres."""
-    heading_tolerance: float = 0.12
+    heading_tolerance: float = 0.2
     """Turn in place until the heading error is below this, in radians."""
     settle_speed: float = 0.08
     """Linear speed (m/s) below which a robot at its target counts as settled."""

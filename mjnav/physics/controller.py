@@ -16,11 +16,16 @@ from enum import Enum
 
 from mjnav.physics.frames import wrap_angle
 
-#: Heading gain (1/s) while turning in place and while driving.
-TURN_GAIN = 10.0
+#: Heading gain (1/s) of the last part of a turn in place, and while driving.
+TURN_GAIN = 20.0
 HEADING_GAIN = 8.0
 #: Position gain (1/s) of the final approach: speed = gain × distance near the target.
-APPROACH_GAIN = 8.0
+APPROACH_GAIN = 20.0
+#: Braking profiles plan with this fraction of max_accel (lower it for margin; the LAG
+#: look-ahead below already covers the wheels' lag behind the commands).
+BRAKE_FRACTION = 1.0
+#: Seconds the chassis lags a speed command; the braking profile looks this far ahead.
+LAG = 0.03
 #: Below this distance (m) the bearing to the target is too noisy to steer by.
 STEER_MIN_DISTANCE = 0.06
 #: Turning in place ends once the yaw rate is below this (rad/s), so the drive starts straight.
@@ -134,12 +139,20 @@ class WaypointController:
         if self.phase is Phase.TURN:
             aligned = abs(error) < lim.heading_tolerance and abs(yaw_rate) < SETTLED_YAW_RATE
             if not (aligned and may_drive):
-                return self._wheels(0.0, TURN_GAIN * error)
+                return self._wheels(0.0, self._turn_rate(error))
             self.phase = Phase.DRIVE
-        return self._drive(pose, dx, dy, dist, error)
+        return self._drive(pose, dx, dy, dist, error, speed)
+
+    def _turn_rate(self, error: float) -> float:
+        """Yaw rate of a turn in place: a braking profile, then proportional near zero."""
+        lim = self.limits
+        # Wheels at max_accel in opposite directions give this angular acceleration.
+        alpha = 2.0 * lim.max_accel / lim.wheel_base
+        rate = min(math.sqrt(2.0 * BRAKE_FRACTION * alpha * abs(error)), TURN_GAIN * abs(error))
+        return math.copysign(rate, error)
 
     def _drive(
-        self, pose: Pose, dx: float, dy: float, dist: float, error: float
+        self, pose: Pose, dx: float, dy: float, dist: float, error: float, speed: float
     ) -> tuple[float, float]:
         lim = self.limits
         # Signed distance along the body axis (positive ahead of the nose).
@@ -154,10 +167,9 @@ class WaypointController:
                 # Mostly sideways of the target: cannot get there straight.
                 self._aim(pose)
                 return 0.0, 0.0
-        reach = abs(along)
-        magnitude = min(
-            lim.max_speed, math.sqrt(2.0 * lim.max_accel * reach), APPROACH_GAIN * reach
-        )
+        reach = max(0.0, abs(along) - LAG * speed)
+        brake = BRAKE_FRACTION * lim.max_accel
+        magnitude = min(lim.max_speed, math.sqrt(2.0 * brake * reach), APPROACH_GAIN * reach)
         target_v = math.copysign(magnitude * alignment, along)
         # Ramp the speed: a wheel at its torque limit cannot also steer.
         dv = lim.max_accel * lim.control_dt

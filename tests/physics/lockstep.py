@@ -28,18 +28,20 @@ class LockstepStats:
 
 
 def run_lockstep(
-    seeds: range,
-    density: float,
-    steps: int,
-    size: int = 15,
-    stats: LockstepStats | None = None,
-    **physics,
+    n_layouts: int, density: float, steps: int, size: int = 15, **physics
 ) -> LockstepStats:
-    """For each seed: same layout, same random moves on both backends; count agreement."""
-    stats = stats or LockstepStats()
+    """Same layout, same random moves on both backends; count agreement.
+
+    Seeds 1, 2, ... each give a layout and a move sequence of up to ``steps`` steps
+    (fewer when every robot reaches the goal); seeds are added until ``n_layouts``
+    layouts and ``n_layouts × steps`` steps have run.
+    """
+    stats = LockstepStats()
     grid = mjnav.parallel_env("grid", size=size, density=density, max_steps=steps)
     phys = mjnav.parallel_env("mujoco", size=size, density=density, max_steps=steps, **physics)
-    for seed in seeds:
+    seed = 0
+    while seed < n_layouts or stats.steps < n_layouts * steps:
+        seed += 1
         grid.reset(seed=seed)
         obs, _ = phys.reset(seed=seed)
         assert grid.layout == phys.layout

@@ -11,11 +11,11 @@ from mjnav.physics.controller import DriveLimits, Phase, Pose, WaypointControlle
 LIMITS = DriveLimits(
     wheel_radius=0.04,
     wheel_base=0.22,
-    max_wheel_speed=45.0,
-    max_accel=6.0,
-    max_turn_rate=14.0,
+    max_wheel_speed=60.0,
+    max_accel=10.0,
+    max_turn_rate=20.0,
     position_tolerance=0.025,
-    heading_tolerance=0.12,
+    heading_tolerance=0.2,
     settle_speed=0.08,
     control_dt=0.02,
 )

@@ -11,7 +11,7 @@ from tests.physics.lockstep import run_lockstep
 @pytest.mark.slow
 @pytest.mark.parametrize("density", [0.15, 0.25])
 def test_same_cells_as_grid_and_tiles_as_ground_truth(density):
-    stats = run_lockstep(range(20), density, steps=100)
-    assert stats.steps == 2000
+    stats = run_lockstep(20, density, steps=100)
+    assert stats.steps >= 2000
     assert stats.agreement >= 0.995, stats.mismatches[:5]
     assert stats.perception >= 0.999
