@@ -1,0 +1,128 @@
+"""The configuration of an A3C run: env, policy architecture and hyperparameters.
+
+``TrainSpec`` bundles the three frozen dataclasses and keeps them consistent: the
+policy's view, agent count, message bits and position input are always those of the
+env. It round-trips through plain dicts (``to_dict`` / ``from_dict``) for
+``config.json`` and checkpoints.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from learners.policy import PolicyConfig
+from mjnav.config import NavConfig, as_dict, from_dict
+
+#: PolicyConfig fields that are read off the env, never set on their own.
+ENV_DERIVED = ("view", "n_agents", "comm_bits", "observe_position")
+
+
+@dataclass(frozen=True)
+class A3CConfig:
+    """Hyperparameters of asynchronous advantage actor-critic training."""
+
+    seed: int = 0
+    """Seed of the global models' initialisation and of every worker's streams."""
+    workers: int = 2
+    """Worker processes (one torch thread each)."""
+    envs_per_worker: int = 4
+    """Env copies each worker steps together (the batch backend)."""
+    total_steps: int = 2_000_000
+    """Decision steps to train for, summed over all env copies (agent-steps = × n_agents)."""
+    t_max: int = 20
+    """Steps of each n-step rollout before an update."""
+    gamma: float = 0.99
+    """Discount factor."""
+    lr: float = 1e-4
+    """Adam learning rate (the paper's)."""
+    betas: tuple[float, float] = (0.9, 0.999)
+    """Adam β1, β2 (the paper's)."""
+    eps: float = 1e-8
+    """Adam ε (the paper's)."""
+    entropy_coef: float = 0.01
+    """Weight of the move policy's entropy bonus."""
+    message_entropy_coef: float = 0.01
+    """Weight of the message policy's entropy bonus."""
+    value_coef: float = 0.5
+    """Weight of both critics' squared-error loss."""
+    abstraction_coef: float = 1e-3
+    """Weight of the graph abstractor's loss (Σ_r ‖A_r‖_F or the RGAE reconstruction)."""
+    max_grad_norm: float = 40.0
+    """Clip each worker's gradient to this global L2 norm."""
+    eval_every: int = 50_000
+    """Steps between periodic evaluations (a row of metrics.csv each)."""
+    eval_episodes: int = 20
+    """Fixed-seed episodes per periodic evaluation."""
+    eval_seed: int = 1_000_000
+    """Seed of the first evaluation episode (apart from the training seeds)."""
+    eval_greedy: bool = False
+    """Evaluate with the most likely move instead of a sampled one."""
+    checkpoint_every_s: float = 300.0
+    """Seconds between checkpoints (one is also written at the end)."""
+    max_restarts: int = 3
+    """Dead or hung workers restarted in all before training stops with an error."""
+    worker_timeout_s: float = 600.0
+    """A live worker that reports nothing for this long counts as hung."""
+
+    def __post_init__(self) -> None:
+        positive = ("workers", "envs_per_worker", "total_steps", "t_max", "eval_every",
+                    "eval_episodes")  # fmt: skip
+        for name in positive:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name}={value!r} is invalid: expected a positive integer")
+        if not 0.0 <= self.gamma <= 1.0:
+            raise ValueError(f"gamma={self.gamma!r} is invalid: expected a value in [0, 1]")
+        for name in ("lr", "eps", "max_grad_norm", "checkpoint_every_s", "worker_timeout_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name}={getattr(self, name)!r} is invalid: expected > 0")
+        if not all(0.0 <= b < 1.0 for b in self.betas) or len(self.betas) != 2:
+            raise ValueError(f"betas={self.betas!r} is invalid: expected two values in [0, 1)")
+        if self.max_restarts < 0:
+            raise ValueError(f"max_restarts={self.max_restarts!r} is invalid: expected ≥ 0")
+
+
+@dataclass(frozen=True)
+class TrainSpec:
+    """Everything a run needs: the env, the policy architecture and the hyperparameters."""
+
+    env: NavConfig
+    policy: PolicyConfig
+    a3c: A3CConfig
+
+    @classmethod
+    def build(
+        cls,
+        env: NavConfig | None = None,
+        policy: Mapping[str, Any] | None = None,
+        a3c: Mapping[str, Any] | None = None,
+    ) -> TrainSpec:
+        """A spec from an env config and override dicts; env-derived policy fields filled in."""
+        env = env or NavConfig(comm_bits=6)
+        overrides = dict(policy or {})
+        clash = sorted(set(overrides) & set(ENV_DERIVED))
+        if clash:
+            raise ValueError(
+                f"policy keys {clash} are read off the env; set them in the env config"
+            )
+        derived = {k: getattr(env, k) for k in ENV_DERIVED}
+        policy_config = _dataclass_from(PolicyConfig, {**overrides, **derived})
+        return cls(env, policy_config, _dataclass_from(A3CConfig, dict(a3c or {})))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"env": as_dict(self.env), "policy": as_dict(self.policy), "a3c": as_dict(self.a3c)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> TrainSpec:
+        policy = {k: v for k, v in data.get("policy", {}).items() if k not in ENV_DERIVED}
+        return cls.build(NavConfig.from_dict(data.get("env", {})), policy, data.get("a3c", {}))
+
+
+def _dataclass_from(cls: type, values: dict[str, Any]) -> Any:
+    """``mjnav.config.from_dict`` (names and types checked), then tuples for list values."""
+    known = {f.name for f in dataclasses.fields(cls)}
+    tuples = {k: tuple(v) for k, v in values.items() if k in known and isinstance(v, list)}
+    return from_dict(cls, {**values, **tuples})

@@ -1,0 +1,201 @@
+"""One A3C worker process: n-step rollouts on a few env copies, asynchronous updates.
+
+Each worker copies the shared models, runs ``t_max`` decision steps on its own
+``mjnav.batch.BatchGridWorld`` (``envs_per_worker`` copies), computes the loss of every
+agent's two actor-critics plus the weighted abstraction loss, and writes its gradients
+into the shared parameters for the shared Adam to apply, without a lock (Hogwild, as
+in Mnih et al. 2016).
+
+All agents are updated from one backward pass: their losses are coupled through the
+messages (``learners.acting.team_step`` relays each sender's straight-through bits to
+the receivers, so a receiver's loss reaches the sender's message head). An episode end
+counts as terminal, truncation at ``max_steps`` included: with 1024 steps it is rare.
+
+Reports go to the parent through a queue: ``("update", rank, payload)`` after every
+update (steps taken, finished episodes, losses), ``("error", rank, traceback)`` when
+the worker fails, just before it exits with code 1.
+"""
+
+from __future__ import annotations
+
+import traceback
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from learners.a3c_config import TrainSpec
+from learners.acting import team_step
+from learners.policy import PolicyOutput, make_policies, sample_moves
+from learners.returns import actor_critic_loss, n_step_returns
+from learners.shared_adam import SharedAdam
+from mjnav.batch import BatchGridWorld, BatchObs, BatchStep
+
+
+@dataclass
+class Rollout:
+    """One rollout, kept for the update: outputs per step and agent, the env's replies."""
+
+    outputs: list[list[PolicyOutput]] = field(default_factory=list)
+    moves: list[Tensor] = field(default_factory=list)
+    rewards: list[np.ndarray] = field(default_factory=list)
+    dones: list[np.ndarray] = field(default_factory=list)
+    episodes: list[dict[str, float]] = field(default_factory=list)
+
+
+@dataclass
+class WorkerState:
+    """What carries over from one rollout to the next."""
+
+    obs: BatchObs
+    hidden: list[Tensor | None]
+    returns: np.ndarray
+    sent: list[Tensor] | None = None
+
+    def detach(self) -> None:
+        """Cut the graph at the rollout boundary (truncated backpropagation)."""
+        self.hidden = [None if h is None else h.detach() for h in self.hidden]
+        self.sent = None if self.sent is None else [s.detach() for s in self.sent]
+
+
+def episode_stats(result: BatchStep, returns: np.ndarray) -> list[dict[str, float]]:
+    """Per copy that finished this step: mean return per agent, success, timeout, length, SPL."""
+    stats = []
+    for b in result.done:
+        reached, shortest = result.reached_goal[b], result.shortest_path[b]
+        taken = np.maximum(result.path_length[b], shortest)
+        spl = np.where(reached, np.where(shortest == 0, 1.0, shortest / np.maximum(taken, 1)), 0.0)
+        stats.append({
+            "reward": float(returns[b].mean()), "team_success": float(reached.all()),
+            "timeout": float(result.truncated[b]), "length": float(result.episode_steps[b]),
+            "spl": float(spl.mean()),
+        })  # fmt: skip
+    return stats
+
+
+def collect(
+    policies: nn.ModuleList, env: BatchGridWorld, state: WorkerState, t_max: int
+) -> Rollout:
+    """Run ``t_max`` steps with gradients kept; finished copies reset themselves."""
+    rollout = Rollout()
+    for _ in range(t_max):
+        outputs = team_step(policies, state.obs, state.hidden, state.sent, env.config.size)
+        moves = torch.stack([sample_moves(o.move_logits) for o in outputs], dim=1)  # (B, N)
+        bits = None
+        if outputs[0].message_bits is not None:
+            sent = torch.stack([o.message_bits for o in outputs], dim=1)
+            bits = sent.detach().numpy().astype(np.uint8)
+        result = env.step(moves.numpy(), bits)
+        done = result.terminated | result.truncated
+        state.returns += result.rewards
+        rollout.episodes += episode_stats(result, state.returns)
+        state.returns[done] = 0.0
+        alive = torch.from_numpy(~done).float()[:, None]  # new episodes start from zeros
+        state.hidden = [None if o.hidden is None else o.hidden * alive for o in outputs]
+        if bits is not None:
+            state.sent = [o.message_bits * alive for o in outputs]
+        state.obs = result.obs
+        rollout.outputs.append(outputs)
+        rollout.moves.append(moves)
+        rollout.rewards.append(result.rewards)
+        rollout.dones.append(done)
+    return rollout
+
+
+def stack(steps: list[PolicyOutput], name: str) -> Tensor:
+    """One ``PolicyOutput`` field over the rollout, time-major: (T, ...)."""
+    return torch.stack([getattr(o, name) for o in steps])
+
+
+def rollout_loss(
+    policies: nn.ModuleList, rollout: Rollout, state: WorkerState, spec: TrainSpec
+) -> tuple[Tensor, dict[str, float]]:
+    """Σ over agents of both actor-critic losses and the weighted abstraction loss."""
+    cfg = spec.a3c
+    with torch.no_grad():
+        last = team_step(policies, state.obs, state.hidden, state.sent, spec.env.size)
+    dones = torch.from_numpy(np.stack(rollout.dones)).float()  # (T, B)
+    rewards = torch.from_numpy(np.stack(rollout.rewards)).float()  # (T, B, N)
+    total = torch.zeros(())
+    info: dict[str, float] = {}
+    for i in range(len(policies)):
+        steps = [outputs[i] for outputs in rollout.outputs]
+        returns = n_step_returns(rewards[..., i], dones, last[i].move_value, cfg.gamma)
+        actions = torch.stack([m[:, i] for m in rollout.moves])
+        move = actor_critic_loss(
+            stack(steps, "move_logits"), actions, stack(steps, "move_value"), returns
+        )
+        abstraction = stack(steps, "abstraction_loss").mean()
+        loss = move.total(cfg.value_coef, cfg.entropy_coef) + cfg.abstraction_coef * abstraction
+        info |= {f"agent{i}_policy": move.policy.item(), f"agent{i}_value": move.value.item(),
+                 f"agent{i}_entropy": move.entropy.item(),
+                 f"agent{i}_abstraction": abstraction.item()}  # fmt: skip
+        if last[i].message_value is not None:
+            returns = n_step_returns(rewards[..., i], dones, last[i].message_value, cfg.gamma)
+            message = actor_critic_loss(
+                stack(steps, "message_logits"),
+                stack(steps, "message_symbol"),
+                stack(steps, "message_value"),
+                returns,
+            )
+            loss = loss + message.total(cfg.value_coef, cfg.message_entropy_coef)
+            info[f"agent{i}_message_entropy"] = message.entropy.item()
+        total = total + loss
+    info["total"] = total.item()
+    return total, info
+
+
+def apply_gradients(local: nn.ModuleList, optimizer: SharedAdam, max_grad_norm: float) -> float:
+    """Clip the local gradients, hand them to the shared parameters, step; returns the norm."""
+    params = list(local.parameters())
+    norm = float(nn.utils.clip_grad_norm_(params, max_grad_norm))
+    for shared, own in zip(optimizer.parameters(), params, strict=True):
+        shared.grad = None if own.grad is None else own.grad.clone()
+    optimizer.step()
+    return norm
+
+
+def worker_main(
+    rank: int, seed: int, spec: TrainSpec, shared: nn.ModuleList, optimizer: SharedAdam,
+    steps: Any, stop: Any, queue: Any,
+) -> None:  # fmt: skip
+    """Process entry point: train until ``stop`` is set or the step budget is spent."""
+    try:
+        run_worker(rank, seed, spec, shared, optimizer, steps, stop, queue)
+    except Exception:
+        queue.put(("error", rank, traceback.format_exc()))
+        raise SystemExit(1) from None
+
+
+def run_worker(
+    rank: int, seed: int, spec: TrainSpec, shared: nn.ModuleList, optimizer: SharedAdam,
+    steps: Any, stop: Any, queue: Any,
+) -> None:  # fmt: skip
+    # Seeding block of this worker: torch's global RNG drives move, message and
+    # abstractor sampling; the env copies are seeded from the same seed.
+    torch.set_num_threads(1)
+    torch.manual_seed(seed)
+    env = BatchGridWorld(spec.env, spec.a3c.envs_per_worker)
+    local = make_policies(spec.policy)
+    n = env.num_envs
+    state = WorkerState(
+        env.reset(seed % 2**31),
+        [p.initial_state(n) for p in local],
+        np.zeros((n, spec.env.n_agents)),
+    )
+    while not stop.is_set() and steps.value < spec.a3c.total_steps:
+        local.load_state_dict(shared.state_dict())
+        state.detach()
+        rollout = collect(local, env, state, spec.a3c.t_max)
+        loss, losses = rollout_loss(local, rollout, state, spec)
+        local.zero_grad(set_to_none=True)
+        loss.backward()
+        losses["grad_norm"] = apply_gradients(local, optimizer, spec.a3c.max_grad_norm)
+        taken = spec.a3c.t_max * n
+        with steps.get_lock():
+            steps.value += taken
+        queue.put(
+            ("update", rank, {"steps": taken, "episodes": rollout.episodes, "losses": losses})
+        )
