@@ -155,7 +155,7 @@ class MujocoBackend:
         deadline = world.time + self.config.move_time_budget
         commands = [(0.0, 0.0)] * world.n_robots
         while True:
-            poses, speeds, yaw_rates = world.poses(), world.speeds(), world.yaw_rates()
+            poses, speeds, yaw_rates = world.state()
             bumped = world.bumped()
             for i in range(world.n_robots):
                 if not active[i]:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import Enum
+from typing import NamedTuple
 
 from mjnav.physics.frames import wrap_angle
 
@@ -66,8 +67,7 @@ class Phase(Enum):
     DONE = "done"
 
 
-@dataclass(frozen=True)
-class Pose:
+class Pose(NamedTuple):
     """Planar pose: x, y in metres (x east, y north), yaw in radians (0 = east)."""
 
     x: float

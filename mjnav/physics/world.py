@@ -72,7 +72,11 @@ class World:
         self.robot_of_geom = np.full(m.ngeom, -1, dtype=np.int64)
         self.robot_of_geom[self.chassis_geoms] = np.arange(n)
         self.n_physics_steps = 0
+        # Views into data.warning, bound once: they follow the counters as they change.
+        self._warnings = [self.data.warning[w] for w in _FAULT_WARNINGS]
         self._warnings_seen = 0
+        # Each wheel is a sphere on a plane: exactly one contact each, always there.
+        self._wheel_contacts = 2 * n
         mujoco.mj_forward(m, self.data)
 
     @property
@@ -90,15 +94,16 @@ class World:
             for a, (x0, y0) in zip(self.qpos_adr, self.origins, strict=True)
         ]
 
-    def speeds(self) -> list[float]:
-        """Planar speed of each chassis, m/s."""
+    def state(self) -> tuple[list[Pose], list[float], list[float]]:
+        """Poses, planar speeds (m/s) and yaw rates (rad/s) of all robots, in one read."""
+        q = self.data.qpos.tolist()
         v = self.data.qvel.tolist()
-        return [math.hypot(v[a], v[a + 1]) for a in self.qvel_adr]
-
-    def yaw_rates(self) -> list[float]:
-        """Yaw rate of each chassis, rad/s."""
-        v = self.data.qvel.tolist()
-        return [v[a + 3] for a in self.qvel_adr]
+        poses, speeds, yaw_rates = [], [], []
+        for a, d, (x0, y0) in zip(self.qpos_adr, self.qvel_adr, self.origins, strict=True):
+            poses.append(Pose(x0 + q[a], y0 + q[a + 1], wrap_angle(q[a + 3])))
+            speeds.append(math.hypot(v[d], v[d + 1]))
+            yaw_rates.append(v[d + 3])
+        return poses, speeds, yaw_rates
 
     def cells(self) -> list[Cell]:
         h, cs = self.layout.shape[0], self.config.cell_size
@@ -118,8 +123,8 @@ class World:
     def bumped(self) -> set[int]:
         """Robots whose chassis touches a wall or another robot now."""
         ncon = self.data.ncon
-        if ncon == 0:
-            return set()
+        if ncon <= self._wheel_contacts:
+            return set()  # only the wheels' floor contacts
         hits = self.robot_of_geom[self.data.contact.geom[:ncon]]
         return set(hits[hits >= 0].tolist())
 
@@ -131,8 +136,7 @@ class World:
 
     def check_fault(self) -> str | None:
         """The first divergence since the last check, from MuJoCo's warning counters."""
-        warning = self.data.warning
-        counts = [warning[w].number for w in _FAULT_WARNINGS]
+        counts = [w.number for w in self._warnings]
         total = sum(counts)
         if total == self._warnings_seen and math.isfinite(float(self.data.qpos.sum())):
             return None
