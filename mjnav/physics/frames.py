@@ -33,8 +33,3 @@ def neighbour(cell: Cell, move: int) -> Cell:
 def wrap_angle(a: float) -> float:
     """``a`` wrapped into [-π, π)."""
     return (a + math.pi) % (2 * math.pi) - math.pi
-
-
-def yaw_of_quat(w: float, x: float, y: float, z: float) -> float:
-    """Heading of a unit quaternion (w, x, y, z) about the world z axis."""
-    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))

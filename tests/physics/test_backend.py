@@ -192,3 +192,22 @@ def test_parallel_api_test_passes():
     env = mjnav.parallel_env("mujoco", size=9, max_steps=40, comm_bits=6)
     parallel_api_test(env, num_cycles=60)
     env.close()
+
+
+def test_robot_constants_match_the_asset():
+    from mjnav.physics import constants as K
+
+    layout = generate_layout((7, 7), 0.0, 1, np.random.default_rng(0))
+    root = ArenaBuilder(layout, PhysicsConfig(), view=7).mjcf_model
+    model = mujoco.MjModel.from_xml_string(root.to_xml_string())
+    geom = mujoco.mjtObj.mjOBJ_GEOM
+    chassis = model.geom(mujoco.mj_name2id(model, geom, K.scoped(0, K.CHASSIS_GEOM)))
+    wheel = model.geom(mujoco.mj_name2id(model, geom, K.scoped(0, "left_wheel_geom")))
+    body = mujoco.mjtObj.mjOBJ_BODY
+    left = model.body(mujoco.mj_name2id(model, body, K.scoped(0, K.LEFT_WHEEL_BODY)))
+    right = model.body(mujoco.mj_name2id(model, body, K.scoped(0, K.RIGHT_WHEEL_BODY)))
+    assert chassis.size[0] == pytest.approx(K.ROBOT_RADIUS)
+    assert wheel.size[0] == pytest.approx(K.WHEEL_RADIUS)
+    assert left.pos[1] - right.pos[1] == pytest.approx(K.WHEEL_BASE)
+    margin = 0.5 * PhysicsConfig().cell_size - K.ROBOT_RADIUS
+    assert margin > 0.1  # metres of clearance to each cell edge
