@@ -1,5 +1,6 @@
 """Headless rendering: EGL and OSMesa each render a frame (in a child process each)."""
 
+import ctypes.util
 import os
 import subprocess
 import sys
@@ -11,6 +12,8 @@ from mjnav.physics import gl
 
 @pytest.mark.parametrize("backend", ["egl", "osmesa"])
 def test_backend_renders(backend):
+    if backend == "osmesa" and ctypes.util.find_library("OSMesa") is None:
+        pytest.skip("libOSMesa is not installed (apt-get install -y libosmesa6; .ci/run does)")
     result = gl.probe(backend, frames=5)
     assert result.ok, f"{backend} does not render: {result.error}"
     assert result.ms_per_frame is not None and result.ms_per_frame > 0
