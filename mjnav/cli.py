@@ -16,7 +16,16 @@ from mjnav.config import ConfigError
 from mjnav.errors import UserError
 
 #: Command modules under ``mjnav.commands``, in the order ``--help`` lists them.
-COMMANDS: tuple[str, ...] = ("rollout", "report", "bench", "video", "doctor")
+COMMANDS: tuple[str, ...] = (
+    "run",
+    "rollout",
+    "train",
+    "eval",
+    "report",
+    "bench",
+    "video",
+    "doctor",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

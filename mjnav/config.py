@@ -61,6 +61,8 @@ class NavConfig:
     """Draws before ``generate_layout`` gives up on a density that leaves no solvable maze."""
 
     def __post_init__(self) -> None:
+        if isinstance(self.size, int) and not isinstance(self.size, bool):
+            object.__setattr__(self, "size", (self.size, self.size))
         h, w = self.size
         _check(h >= 3 and w >= 3, "size", self.size, "at least (3, 3)")
         _check(0.0 <= self.density < 1.0, "density", self.density, "in [0, 1)")

@@ -46,6 +46,11 @@ class Backend(Protocol):
 
     def close(self) -> None: ...
 
+    @property
+    def observation_extras(self) -> dict[str, spaces.Space]:
+        """Spaces of the extra entries ``observe`` adds (empty for the grid backend)."""
+        ...
+
 
 class CoopNavEnv(ParallelEnv):
     """Cooperative navigation of ``n_agents`` robots to one goal (PettingZoo parallel API)."""
@@ -64,7 +69,7 @@ class CoopNavEnv(ParallelEnv):
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         self._action_space = action_space(config)
-        self._observation_space = observation_space(config)
+        self._observation_space = observation_space(config, backend.observation_extras)
         self._pinned = config.pinned_layout
         self._layout_rng: np.random.Generator | None = None
         self._channel_rng: np.random.Generator | None = None

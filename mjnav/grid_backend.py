@@ -44,3 +44,7 @@ class GridBackend:
 
     def close(self) -> None:
         self._layout = None
+
+    @property
+    def observation_extras(self) -> dict:
+        return {}

@@ -26,7 +26,10 @@ def action_space(config: NavConfig) -> spaces.Dict:
     return spaces.Dict(parts)
 
 
-def observation_space(config: NavConfig) -> spaces.Dict:
+def observation_space(
+    config: NavConfig, extras: dict[str, spaces.Space[Any]] | None = None
+) -> spaces.Dict:
+    """The observation space; ``extras`` are a backend's own entries (e.g. camera images)."""
     v = config.view
     parts: dict[str, spaces.Space[Any]] = {
         "tiles": spaces.Box(0, N_TILE_CLASSES - 1, shape=(v, v), dtype=np.int8)
@@ -37,6 +40,7 @@ def observation_space(config: NavConfig) -> spaces.Dict:
         )
     if config.observe_position:
         parts["position"] = spaces.Box(0, max(config.size) - 1, shape=(2,), dtype=np.int16)
+    parts.update(extras or {})
     return spaces.Dict(parts)
 
 

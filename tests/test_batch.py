@@ -12,8 +12,17 @@ from mjnav.config import NavConfig
     "config",
     [
         dict(comm_bits=6, max_steps=40, size=9),
-        dict(comm_bits=10, n_agents=3, bit_flip_prob=0.2, drop_prob=0.1, max_steps=60, size=11,
-             observe_position=True, reward_step=-0.01, reward_collision=-0.1),
+        dict(
+            comm_bits=10,
+            n_agents=3,
+            bit_flip_prob=0.2,
+            drop_prob=0.1,
+            max_steps=60,
+            size=11,
+            observe_position=True,
+            reward_step=-0.01,
+            reward_collision=-0.1,
+        ),
         dict(n_agents=1, max_steps=30, density=0.25),
     ],
 )

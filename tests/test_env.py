@@ -220,7 +220,7 @@ def test_config_errors_name_the_key():
 
 def test_config_from_toml(tmp_path):
     path = tmp_path / "s.toml"
-    path.write_text('[env]\nsize = [11, 13]\ndensity = 0.25\ncomm_bits = 6\n')
+    path.write_text("[env]\nsize = [11, 13]\ndensity = 0.25\ncomm_bits = 6\n")
     cfg = NavConfig.from_toml(path)
     assert cfg.size == (11, 13) and cfg.density == 0.25 and cfg.comm_bits == 6
     path.write_text("[env]\nmax_step = 10\n")

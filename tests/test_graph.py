@@ -64,7 +64,8 @@ def test_every_relation_matches_its_rule(cells, z):
 @given(
     coords=st.lists(
         st.tuples(st.floats(-5, 5, allow_nan=False), st.floats(-5, 5, allow_nan=False)),
-        min_size=2, max_size=12,
+        min_size=2,
+        max_size=12,
     )
 )
 @settings(max_examples=100, deadline=None)

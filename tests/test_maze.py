@@ -40,8 +40,11 @@ def test_same_seed_same_layout_over_1000_seeds():
     assert len(distinct) == 1000  # different seeds give different mazes
 
 
-@given(seed=st.integers(0, 2**32 - 1), n_agents=st.integers(1, 10),
-       density=st.sampled_from([0.0, 0.15, 0.25]))
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n_agents=st.integers(1, 10),
+    density=st.sampled_from([0.0, 0.15, 0.25]),
+)
 @settings(max_examples=200, deadline=None)
 def test_text_form_round_trips(seed, n_agents, density):
     layout = generate_layout((12, 17), density, n_agents, np.random.default_rng(seed))

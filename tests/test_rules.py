@@ -28,8 +28,11 @@ def step(positions, moves, arrived=None, layout=OPEN, goal=None):
     new, coll = resolve_moves(positions, moves, arrived, layout.walls, goal)
     # Every case must come out the same from the batch form.
     bnew, bcoll = resolve_moves_batch(
-        np.array([positions]), np.array([moves]), np.array([arrived]),
-        layout.walls[None], np.array([goal]),
+        np.array([positions]),
+        np.array([moves]),
+        np.array([arrived]),
+        layout.walls[None],
+        np.array([goal]),
     )
     assert [tuple(p) for p in bnew[0].tolist()] == new
     assert bcoll[0].tolist() == coll
@@ -65,7 +68,9 @@ def test_moving_into_a_vacated_cell_is_allowed():
     assert step([(1, 1), (1, 2)], [RIGHT, RIGHT]) == ([(1, 2), (1, 3)], [0, 0])
     # A chain of three, listed in any order.
     assert step([(1, 3), (1, 1), (1, 2)], [RIGHT, RIGHT, RIGHT]) == (
-        [(1, 4), (1, 2), (1, 3)], [0, 0, 0])
+        [(1, 4), (1, 2), (1, 3)],
+        [0, 0, 0],
+    )
 
 
 def test_moving_into_a_cell_whose_holder_stays_is_blocked():

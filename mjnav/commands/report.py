@@ -9,7 +9,9 @@ from pathlib import Path
 from mjnav.errors import UserError
 
 NAME = "report"
-HELP = "Write RUN_DIR/report.md with tables (mean ± 95% CI over seeds) and plots in the paper's form."
+HELP = (
+    "Write RUN_DIR/report.md with tables (mean ± 95% CI over seeds) and plots in the paper's form."
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

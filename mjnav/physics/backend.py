@@ -103,6 +103,16 @@ class MujocoBackend:
             return tiles, [{"image": image} for image in self.last_images]
         return tiles, [{} for _ in tiles]
 
+    @property
+    def observation_extras(self) -> dict[str, Any]:
+        """``image``: each robot's egocentric RGB frame, when ``return_image`` is set."""
+        if not self.config.return_image:
+            return {}
+        from gymnasium import spaces
+
+        side = self.nav.view * self.config.px_per_tile
+        return {"image": spaces.Box(0, 255, shape=(side, side, 3), dtype=np.uint8)}
+
     def render(self, positions: list[Cell]) -> np.ndarray:
         assert self.cameras is not None, "render() before reset()"
         return self.cameras.overview()

@@ -186,11 +186,15 @@ def test_unknown_and_misplaced_keys_are_named():
         mjnav.parallel_env("mujoco", perception="lidar")
 
 
-def test_parallel_api_test_passes():
+@pytest.mark.parametrize("return_image", [False, True])
+def test_parallel_api_test_passes(return_image):
     from pettingzoo.test import parallel_api_test
 
-    env = mjnav.parallel_env("mujoco", size=9, max_steps=40, comm_bits=6)
+    env = mjnav.parallel_env("mujoco", size=9, max_steps=40, comm_bits=6, return_image=return_image)
     parallel_api_test(env, num_cycles=60)
+    obs, _ = env.reset(seed=0)
+    assert ("image" in obs["robot_0"]) == return_image
+    assert env.observation_space("robot_0").contains(obs["robot_0"])
     env.close()
 
 

@@ -1,0 +1,168 @@
+"""``mjnav run``: every phase of a scenario, resumable.
+
+Phases, each skipped when its output already exists:
+
+1. train every variant × seed (``<out>/<variant>/seed_<s>/``; a run interrupted
+   mid-way resumes from its checkpoint, a finished one has ``train_done.json``);
+2. evaluate every trained policy in every ``[[eval]]`` setting
+   (``<out>/<variant>/seed_<s>/eval/<name>.json``);
+3. record the rollout video of ``[video]`` (``<out>/videos/<variant>_seed<s>.mp4``);
+4. write the report (``<out>/report.md``, ``<out>/plots/*.png``), always anew.
+
+Output directory layout::
+
+    <out>/scenario.json                  the scenario's header and the command
+    <out>/<variant>/seed_<s>/config.json  resolved training config (TrainSpec)
+    <out>/<variant>/seed_<s>/checkpoint.pt, metrics.csv, tb/, train_done.json
+    <out>/<variant>/seed_<s>/eval/<name>.json
+    <out>/videos/*.mp4
+    <out>/report.md, <out>/plots/*.png
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import mjnav
+from mjnav.config import as_dict
+from mjnav.scenario import EvalSpec, Scenario, Variant
+from mjnav.training import make_agent, train_spec
+
+
+@dataclass(frozen=True)
+class Budget:
+    """Caps for quick or reduced runs; None keeps the scenario's value."""
+
+    total_steps: int | None = None
+    episodes: int | None = None
+    seeds: int | None = None
+    """Use only the first N seeds."""
+
+
+def seed_dir(out: Path, variant: Variant, seed: int) -> Path:
+    return out / variant.name / f"seed_{seed}"
+
+
+def run_scenario(
+    scenario: Scenario,
+    out: Path,
+    budget: Budget = Budget(),
+    command: str = "",
+    log: Callable[[str], None] = print,
+    quiet: bool = False,
+) -> Path:
+    """Run or resume every phase; returns the report's path."""
+    out.mkdir(parents=True, exist_ok=True)
+    seeds = scenario.header.seeds[: budget.seeds] if budget.seeds else scenario.header.seeds
+    _write_meta(scenario, out, command)
+    for variant in scenario.variants:
+        for seed in seeds:
+            train_phase(scenario, variant, seed, out, budget, log, quiet)
+            for spec in scenario.evals:
+                eval_phase(scenario, variant, seed, spec, out, budget, log)
+    if scenario.video is not None:
+        video_phase(scenario, out, seeds[0], log)
+    return report_phase(scenario, out)
+
+
+def train_phase(scenario, variant, seed, out, budget, log, quiet) -> None:
+    from learners.a3c import train
+
+    directory = seed_dir(out, variant, seed)
+    done = directory / "train_done.json"
+    if done.exists():
+        log(f"[train] {variant.name} seed {seed}: done, skipped")
+        return
+    tables = scenario.variant_config(variant)
+    if budget.total_steps is not None:
+        tables["train"] = {**tables["train"], "total_steps": budget.total_steps}
+        tables["train"]["eval_every"] = min(tables["train"].get("eval_every", 50_000),
+                                            max(budget.total_steps // 2, 1))  # fmt: skip
+    spec = train_spec(tables, seed=seed)
+    resumed = (directory / "checkpoint.pt").exists()
+    log(
+        f"[train] {variant.name} seed {seed}: {'resuming' if resumed else 'starting'} "
+        f"({spec.a3c.total_steps:,} steps, {spec.a3c.workers} workers)"
+    )
+    row = train(spec, directory, quiet=quiet)
+    done.write_text(json.dumps(row, indent=2) + "\n")
+
+
+def eval_phase(scenario, variant, seed, spec: EvalSpec, out, budget, log) -> None:
+    from learners.evaluate import evaluate, write_json
+    from learners.transfer import TransferObserver
+
+    path = seed_dir(out, variant, seed) / "eval" / f"{spec.name}.json"
+    if path.exists():
+        log(f"[eval] {variant.name} seed {seed} {spec.name}: done, skipped")
+        return
+    episodes = min(spec.episodes, budget.episodes) if budget.episodes else spec.episodes
+    env_cfg = scenario.eval_env(variant, spec)
+    env = mjnav.parallel_env(spec.backend, config=env_cfg, **spec.physics)
+    try:
+        agent = make_agent(env, run_dir=seed_dir(out, variant, seed), greedy=spec.greedy, seed=seed)
+        log(f"[eval] {variant.name} seed {seed} {spec.name}: {episodes} episodes on {spec.backend}")
+        observer = TransferObserver if spec.backend == "mujoco" else None
+        results = evaluate(env, agent, episodes, seed=spec.seed, observer=observer)
+    finally:
+        env.close()
+    meta = {"variant": variant.name, "train_seed": seed, "backend": spec.backend,
+            "episodes": episodes, "seed": spec.seed, "greedy": spec.greedy,
+            "env": as_dict(env_cfg), "physics": dict(spec.physics)}  # fmt: skip
+    write_json(path, results, meta)
+
+
+def video_phase(scenario: Scenario, out: Path, seed: int, log) -> None:
+    from mjnav.video import record_rollout
+
+    spec = scenario.video
+    assert spec is not None
+    variant = scenario.variant(spec.variant) if spec.variant else scenario.variants[0]
+    path = out / "videos" / f"{variant.name}_seed{seed}_{spec.backend}.mp4"
+    if path.exists():
+        log(f"[video] {path.name}: done, skipped")
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    env_cfg = mjnav.NavConfig.from_dict({**scenario.variant_config(variant)["env"],
+                                         "max_steps": spec.max_steps})  # fmt: skip
+    env = mjnav.parallel_env(spec.backend, config=env_cfg, **spec.physics)
+    try:
+        agent = make_agent(env, run_dir=seed_dir(out, variant, seed), seed=seed)
+        frames = record_rollout(env, path, spec.max_steps, seed=spec.seed,
+                                policy=lambda obs: agent.act(obs, {}))  # fmt: skip
+    finally:
+        env.close()
+    log(f"[video] wrote {path} ({frames} frames)")
+
+
+def report_phase(scenario: Scenario, out: Path) -> Path:
+    from mjnav.report import write_report
+
+    meta = json.loads((out / "scenario.json").read_text())
+    return write_report(
+        out, title=scenario.name, description=scenario.header.description,
+        curves_metrics=scenario.report.curves, bars=scenario.report.bars,
+        command=meta.get("command", ""), extra=_videos(out),
+    )  # fmt: skip
+
+
+def _videos(out: Path) -> str:
+    videos = sorted((out / "videos").glob("*.mp4")) if (out / "videos").exists() else []
+    if not videos:
+        return ""
+    return "## Videos\n\n" + "\n".join(f"- [{v.name}](videos/{v.name})" for v in videos)
+
+
+def _write_meta(scenario: Scenario, out: Path, command: str) -> None:
+    meta: dict[str, Any] = {
+        **asdict(scenario.header),
+        "scenario_file": str(scenario.path),
+        "command": command,
+        "curves": list(scenario.report.curves),
+        "bars": list(scenario.report.bars),
+    }
+    (out / "scenario.json").write_text(json.dumps(meta, indent=2) + "\n")
