@@ -85,6 +85,34 @@ def run_bare(env: mjnav.CoopNavEnv, physics_steps: int, renders: int) -> float:
     return time.perf_counter() - start
 
 
+def run_memory_maze(seconds: float, seed: int) -> float | None:
+    """Steps/s of Memory Maze 9×9 (one 64×64 egocentric camera), random actions, if installed.
+
+    memory-maze imports the old ``gym``; registering gymnasium under that name lets it
+    load (install it with ``pip install --no-deps memory-maze``).
+    """
+    import sys
+    import warnings
+
+    sys.modules.setdefault("gym", __import__("gymnasium"))
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            from memory_maze import tasks
+    except ImportError:
+        return None
+    env = tasks.memory_maze_9x9(seed=seed)
+    rng = np.random.default_rng(seed)
+    n_actions = env.action_spec().num_values
+    env.reset()
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        if env.step(int(rng.integers(n_actions))).last():
+            env.reset()
+        steps += 1
+    return steps / (time.perf_counter() - start)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=1000)
@@ -107,6 +135,11 @@ def main() -> None:
     print(f"  sim s per wall s      {t['sim'] / elapsed:8.1f}")
     print(f"  bare loop steps/s     {steps / bare:8.1f} (same mj_step calls and renders)")
     print(f"  env overhead          {elapsed / bare:8.2f}× the bare loop")
+    maze = run_memory_maze(10.0, args.seed)
+    if maze is None:
+        print("  Memory Maze 9×9       not installed (pip install --no-deps memory-maze)")
+    else:
+        print(f"  Memory Maze 9×9       {maze:8.1f} steps/s (random actions, same process)")
 
 
 if __name__ == "__main__":
