@@ -118,7 +118,12 @@ def evaluate_now(state: RunState) -> dict[str, Any]:
     env = mjnav.parallel_env("grid", config=spec.env)
     agent = PolicyAgent(snapshot, env.possible_agents, spec.env.size, spec.a3c.eval_greedy,
                         torch.Generator().manual_seed(spec.a3c.eval_seed))  # fmt: skip
-    results = evaluate(env, agent, spec.a3c.eval_episodes, seed=spec.a3c.eval_seed)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # the workers own the cores; a second thread only contends
+    try:
+        results = evaluate(env, agent, spec.a3c.eval_episodes, seed=spec.a3c.eval_seed)
+    finally:
+        torch.set_num_threads(threads)
     row: dict[str, Any] = {
         "step": c.step, "agent_steps": c.step * spec.env.n_agents, "updates": c.updates,
         "episodes": c.episodes, "wall_seconds": round(c.wall_seconds, 2),
