@@ -21,6 +21,7 @@ COMMANDS: tuple[str, ...] = (
     "rollout",
     "train",
     "eval",
+    "transfer",
     "report",
     "bench",
     "video",

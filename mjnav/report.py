@@ -28,6 +28,14 @@ from typing import Any
 import numpy as np
 
 TABLE_METRICS = ("reward", "timeout", "team_success", "spl", "episode_length", "collisions")
+TRANSFER_METRICS = (
+    "team_success",
+    "spl",
+    "reward",
+    "timeout",
+    "perception_accuracy",
+    "rule_agreement",
+)
 
 
 def read_curves(run_dir: Path) -> dict[str, dict[int, list[dict[str, float]]]]:
@@ -188,6 +196,7 @@ def write_report(
             plot_bars(per_variant, png, f"{title}: {name}")
             lines += ["", f"![{name}](plots/{png.name})"]
         lines.append("")
+    lines += transfer_table(evals)
     if extra:
         lines += [extra.strip(), ""]
     path = run_dir / "report.md"
@@ -248,3 +257,38 @@ def _eval_table(per_variant: dict[str, dict[int, dict]]) -> list[str]:
         cells = [fmt(*across_seeds(list(per_seed.values()), m)[:2]) for m in TABLE_METRICS]
         lines.append(f"| {variant} | {len(per_seed)} | " + " | ".join(cells) + " |")
     return lines
+
+
+def transfer_table(evals: dict[str, dict[str, dict[int, dict[str, Any]]]]) -> list[str]:
+    """Grid and MuJoCo evaluations of the same policies side by side, with the gap."""
+    grid = [n for n, pv in evals.items() if _backend(pv) == "grid"]
+    physics = [n for n, pv in evals.items() if _backend(pv) == "mujoco"]
+    if not grid or not physics:
+        return []
+    base = grid[0]
+    lines = ["## Sim-to-grid transfer", "",
+             f"Each MuJoCo evaluation against `{base}` (grid); gap = MuJoCo − grid. "
+             "perception accuracy: segmented tiles equal to the ground truth; rule agreement: "
+             "steps whose resulting cells equal the grid rules' for the same cells and moves.", ""]  # fmt: skip
+    for variant in evals[base]:
+        cols = [base, *physics]
+        lines += [f"Variant `{variant}`:", "",
+                  "| metric | " + " | ".join(cols) + " | " + " | ".join(f"gap {p}" for p in physics) + " |",
+                  "|" + "---|" * (1 + len(cols) + len(physics))]  # fmt: skip
+        for m in TRANSFER_METRICS:
+            stats = [across_seeds(list(evals[c].get(variant, {}).values()), m) for c in cols]
+            if all(math.isnan(st[0]) for st in stats[1:]):
+                continue
+            g = stats[0][0] if not math.isnan(stats[0][0]) else 1.0  # the grid is exact
+            gaps = [f"{st[0] - g:+.3f}" for st in stats[1:]]
+            cells = [fmt(*st[:2]) if not math.isnan(st[0]) else "1 (exact)" for st in stats]
+            lines.append(
+                f"| {m.replace('_', ' ')} | " + " | ".join(cells) + " | " + " | ".join(gaps) + " |"
+            )
+        lines.append("")
+    return lines
+
+
+def _backend(per_variant: dict[str, dict[int, dict[str, Any]]]) -> str:
+    first = next(iter(next(iter(per_variant.values())).values()))
+    return str(first.get("backend", ""))

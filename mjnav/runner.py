@@ -82,6 +82,13 @@ def train_phase(scenario, variant, seed, out, budget, log, quiet) -> None:
         tables["train"] = {**tables["train"], "total_steps": budget.total_steps}
         tables["train"]["eval_every"] = min(tables["train"].get("eval_every", 50_000),
                                             max(budget.total_steps // 2, 1))  # fmt: skip
+    if budget.episodes is not None:
+        tables["train"] = {
+            **tables["train"],
+            "eval_episodes": min(
+                tables["train"].get("eval_episodes", budget.episodes), budget.episodes
+            ),
+        }
     spec = train_spec(tables, seed=seed)
     resumed = (directory / "checkpoint.pt").exists()
     log(
