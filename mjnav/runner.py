@@ -139,8 +139,7 @@ def video_phase(scenario: Scenario, out: Path, seed: int, log) -> None:
     env = mjnav.parallel_env(spec.backend, config=env_cfg, **spec.physics)
     try:
         agent = make_agent(env, run_dir=seed_dir(out, variant, seed), seed=seed)
-        frames = record_rollout(env, path, spec.max_steps, seed=spec.seed,
-                                policy=lambda obs: agent.act(obs, {}))  # fmt: skip
+        frames = record_rollout(env, path, spec.max_steps, seed=spec.seed, policy=agent)
     finally:
         env.close()
     log(f"[video] wrote {path} ({frames} frames)")

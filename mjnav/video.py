@@ -140,7 +140,7 @@ def record_rollout(
     path: str | Path,
     steps: int,
     seed: int | None = None,
-    policy: Policy | None = None,
+    policy: Policy | Any | None = None,
     fps: int = 15,
     frames_per_move: int = 6,
     frame_dt: float = 0.1,
@@ -149,14 +149,20 @@ def record_rollout(
     """Run one episode (at most ``steps`` steps) and write it as an MP4; returns the frame count.
 
     Args:
-        policy: observations → actions; None draws random actions (seeded by ``seed``).
+        policy: an ``EpisodePolicy`` (``reset``/``act``, as ``learners.evaluate`` plays
+            it), or a function observations → actions; None draws random actions
+            (seeded by ``seed``).
         frames_per_move: frames held per step on backends without physics.
         frame_dt: sim seconds between frames on the mujoco backend.
         size: side of the overview picture in pixels.
     """
-    obs, _ = env.reset(seed=seed)
+    obs, infos = env.reset(seed=seed)
     if policy is None:
         policy = _random_policy(env, np.random.default_rng(seed))
+    elif hasattr(policy, "act"):  # an EpisodePolicy (learned team or baseline)
+        agent = policy
+        agent.reset(env.layout, infos)
+        policy = lambda o: agent.act(o, infos)  # noqa: E731
     physics = hasattr(env.backend, "frame_callback")
     writer = imageio.get_writer(
         str(path), format="FFMPEG", fps=fps, codec="libx264", pixelformat="yuv420p",
@@ -176,7 +182,9 @@ def record_rollout(
             actions = policy(obs)
             recorder.bits = [_bits(actions.get(a)) for a in env.possible_agents]
             recorder.caption = f"step {t + 1}"
-            obs, _, _, _, _ = env.step(actions)
+            obs, _, _, _, step_infos = env.step(actions)
+            infos.clear()
+            infos.update(step_infos)
             for _ in range(held):
                 recorder.snapshot([obs[a]["tiles"] for a in env.possible_agents])
     finally:

@@ -1,28 +1,61 @@
-"""``mjnav video``: write an MP4 of one seeded episode (random moves) on either backend."""
+"""``mjnav video``: write an MP4 of one seeded episode on either backend."""
 
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 import mjnav
 from mjnav.errors import UserError
 
 NAME = "video"
-HELP = "Write an H.264 MP4 of one episode: overview, each robot's camera and tiles, message bits."
+HELP = (
+    "Write an H.264 MP4 of one episode (a trained run, a baseline or random moves): "
+    "overview, each robot's camera and tiles, message bits."
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--backend", default="mujoco", help="env backend (default: mujoco)")
+    who = parser.add_mutually_exclusive_group()
+    who.add_argument("--run", metavar="DIR", help="film a trained run (its checkpoint.pt)")
+    who.add_argument(
+        "--policy",
+        choices=("random", "greedy", "frontier", "oracle"),
+        help="film a baseline (default: random moves)",
+    )
+    parser.add_argument(
+        "--backend",
+        default="mujoco",
+        choices=("grid", "mujoco"),
+        help="env backend (default: mujoco)",
+    )
+    parser.add_argument("--perception", choices=("camera", "oracle"), help="MuJoCo tiles source")
     parser.add_argument("--out", default="rollout.mp4", help="output file (default: rollout.mp4)")
     parser.add_argument("--steps", type=int, default=40, help="decision steps (default: 40)")
     parser.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
-    parser.add_argument("--size", type=int, default=11, help="maze side in cells (default: 11)")
+    parser.add_argument("--size", type=int, help="maze side in cells (default: as trained, or 11)")
     parser.add_argument(
-        "--density", type=float, default=0.15, help="clutter density (default: 0.15)"
+        "--density", type=float, help="clutter density (default: as trained, or 0.15)"
     )
-    parser.add_argument("--agents", type=int, default=2, help="number of robots (default: 2)")
-    parser.add_argument("--comm-bits", type=int, default=6, help="message bits (default: 6)")
+    parser.add_argument("--agents", type=int, help="robots, without --run (default: 2)")
+    parser.add_argument("--comm-bits", type=int, help="message bits, without --run (default: 6)")
     parser.add_argument("--fps", type=int, default=15, help="frames per second (default: 15)")
+
+
+def env_config(args: argparse.Namespace) -> Any:
+    from mjnav.config import NavConfig, as_dict
+
+    if args.run:
+        from mjnav.training import load_trained
+
+        if args.agents is not None or args.comm_bits is not None:
+            raise UserError("--agents and --comm-bits are fixed by the trained run")
+        base = as_dict(load_trained(args.run)[0].env)
+    else:
+        base = {"size": 11, "n_agents": args.agents or 2,
+                "comm_bits": 6 if args.comm_bits is None else args.comm_bits}  # fmt: skip
+    overrides = {k: v for k, v in (("size", args.size), ("density", args.density)) if v is not None}
+    return NavConfig.from_dict({**base, **overrides, "max_steps": args.steps})
 
 
 def run(args: argparse.Namespace) -> int:
@@ -30,16 +63,20 @@ def run(args: argparse.Namespace) -> int:
 
     if args.steps < 1:
         raise UserError(f"--steps must be at least 1, got {args.steps}")
-    env = mjnav.parallel_env(
-        args.backend,
-        size=args.size,
-        density=args.density,
-        n_agents=args.agents,
-        comm_bits=args.comm_bits,
-        max_steps=args.steps,
-    )
+    if args.perception and args.backend != "mujoco":
+        raise UserError("--perception applies to --backend mujoco only")
+    physics = {"perception": args.perception} if args.perception else {}
+    env = mjnav.parallel_env(args.backend, config=env_config(args), **physics)
     try:
-        frames = record_rollout(env, args.out, args.steps, seed=args.seed, fps=args.fps)
+        policy = None
+        if args.run or args.policy:
+            from mjnav.training import make_agent
+
+            agent = make_agent(env, run_dir=args.run, baseline=args.policy, seed=args.seed)
+            policy = agent
+        frames = record_rollout(
+            env, args.out, args.steps, seed=args.seed, policy=policy, fps=args.fps
+        )
     finally:
         env.close()
     print(f"wrote {args.out}: {frames} frames at {args.fps} fps ({args.backend} backend)")
