@@ -38,12 +38,11 @@ import torch
 import torch.multiprocessing as mp
 from tqdm import tqdm
 
-import mjnav
 from learners.a3c_config import A3CConfig, TrainSpec
 from learners.a3c_worker import worker_main
-from learners.acting import PolicyAgent
+from learners.batch_eval import evaluate_batch
 from learners.checkpoint import load_checkpoint, save_checkpoint
-from learners.evaluate import METRICS, evaluate
+from learners.evaluate import METRICS
 from learners.policy import make_policies
 from learners.shared_adam import SharedAdam
 
@@ -75,17 +74,26 @@ class RunState:
     spec: TrainSpec
     run_dir: Path
     models: torch.nn.ModuleList
-    optimizer: SharedAdam
+    optimizer: torch.optim.Adam
+    """A ``SharedAdam`` here; the Ray learner's plain Adam (same state_dict format)."""
     counters: Counters = field(default_factory=Counters)
 
 
-def build(spec: TrainSpec, run_dir: Path) -> RunState:
-    """Global models and optimizer, fresh or from ``run_dir/checkpoint.pt``."""
+def build(
+    spec: TrainSpec,
+    run_dir: Path,
+    make_optimizer: Callable[..., torch.optim.Adam] = SharedAdam,
+) -> RunState:
+    """Global models and optimizer, fresh or from ``run_dir/checkpoint.pt``.
+
+    ``make_optimizer(params, lr=, betas=, eps=)`` builds the optimizer; the Ray backend
+    passes a plain Adam whose state_dict has the same format, so runs move between them.
+    """
     torch.manual_seed(spec.a3c.seed)  # the parent's seeding block: model initialisation
     models = make_policies(spec.policy)
     models.share_memory()
     cfg = spec.a3c
-    optimizer = SharedAdam(models.parameters(), lr=cfg.lr, betas=cfg.betas, eps=cfg.eps)
+    optimizer = make_optimizer(models.parameters(), lr=cfg.lr, betas=cfg.betas, eps=cfg.eps)
     state = RunState(spec, run_dir, models, optimizer)
     path = run_dir / "checkpoint.pt"
     if path.exists():
@@ -115,13 +123,15 @@ def evaluate_now(state: RunState) -> dict[str, Any]:
     """Evaluate a snapshot of the global models on fixed-seed grid episodes."""
     spec, c = state.spec, state.counters
     snapshot = copy.deepcopy(state.models).eval()
-    env = mjnav.parallel_env("grid", config=spec.env)
-    agent = PolicyAgent(snapshot, env.possible_agents, spec.env.size, spec.a3c.eval_greedy,
-                        torch.Generator().manual_seed(spec.a3c.eval_seed))  # fmt: skip
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # the workers own the cores; a second thread only contends
     try:
-        results = evaluate(env, agent, spec.a3c.eval_episodes, seed=spec.a3c.eval_seed)
+        # All episodes at once on the batch backend: the same mazes and metrics as
+        # learners.evaluate, one batched forward per step instead of one per episode.
+        results = evaluate_batch(
+            snapshot, spec.env, spec.a3c.eval_episodes, seed=spec.a3c.eval_seed,
+            greedy=spec.a3c.eval_greedy, generator=torch.Generator().manual_seed(spec.a3c.eval_seed),
+        )  # fmt: skip
     finally:
         torch.set_num_threads(threads)
     row: dict[str, Any] = {

@@ -100,8 +100,7 @@ def train_phase(scenario, variant, seed, out, budget, log, quiet) -> None:
 
 
 def eval_phase(scenario, variant, seed, spec: EvalSpec, out, budget, log) -> None:
-    from learners.evaluate import evaluate, write_json
-    from learners.transfer import TransferObserver
+    from learners.evaluate import write_json
 
     path = seed_dir(out, variant, seed) / "eval" / f"{spec.name}.json"
     if path.exists():
@@ -109,18 +108,40 @@ def eval_phase(scenario, variant, seed, spec: EvalSpec, out, budget, log) -> Non
         return
     episodes = min(spec.episodes, budget.episodes) if budget.episodes else spec.episodes
     env_cfg = scenario.eval_env(variant, spec)
-    env = mjnav.parallel_env(spec.backend, config=env_cfg, **spec.physics)
-    try:
-        agent = make_agent(env, run_dir=seed_dir(out, variant, seed), greedy=spec.greedy, seed=seed)
-        log(f"[eval] {variant.name} seed {seed} {spec.name}: {episodes} episodes on {spec.backend}")
-        observer = TransferObserver if spec.backend == "mujoco" else None
-        results = evaluate(env, agent, episodes, seed=spec.seed, observer=observer)
-    finally:
-        env.close()
+    log(f"[eval] {variant.name} seed {seed} {spec.name}: {episodes} episodes on {spec.backend}")
+    if spec.backend == "grid" and spec.batched:
+        results = _evaluate_batched(seed_dir(out, variant, seed), env_cfg, episodes, spec, seed)
+    else:
+        results = _evaluate_envs(seed_dir(out, variant, seed), env_cfg, episodes, spec, seed)
     meta = {"variant": variant.name, "train_seed": seed, "backend": spec.backend,
             "episodes": episodes, "seed": spec.seed, "greedy": spec.greedy,
             "env": as_dict(env_cfg), "physics": dict(spec.physics)}  # fmt: skip
     write_json(path, results, meta)
+
+
+def _evaluate_batched(run_dir: Path, env_cfg, episodes: int, spec: EvalSpec, seed: int):
+    import torch
+
+    from learners.batch_eval import evaluate_batch
+    from mjnav.training import check_env_matches, load_trained
+
+    trained, models = load_trained(run_dir)
+    check_env_matches(trained.env, env_cfg)
+    return evaluate_batch(models, env_cfg, episodes, seed=spec.seed, greedy=spec.greedy,
+                          generator=torch.Generator().manual_seed(seed))  # fmt: skip
+
+
+def _evaluate_envs(run_dir: Path, env_cfg, episodes: int, spec: EvalSpec, seed: int):
+    from learners.evaluate import evaluate
+    from learners.transfer import TransferObserver
+
+    env = mjnav.parallel_env(spec.backend, config=env_cfg, **spec.physics)
+    try:
+        agent = make_agent(env, run_dir=run_dir, greedy=spec.greedy, seed=seed)
+        observer = TransferObserver if spec.backend == "mujoco" else None
+        return evaluate(env, agent, episodes, seed=spec.seed, observer=observer)
+    finally:
+        env.close()
 
 
 def video_phase(scenario: Scenario, out: Path, seed: int, log) -> None:

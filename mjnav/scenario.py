@@ -75,6 +75,10 @@ class EvalSpec:
     """First episode seed (apart from training seeds)."""
     greedy: bool = False
     """Most likely actions instead of sampled ones."""
+    batched: bool = True
+    """Grid only: play all episodes at once (``learners.batch_eval``, same mazes, faster);
+    false plays them one by one exactly as the MuJoCo evaluations do, so that the two
+    backends see the same action samples (for transfer comparisons)."""
     env: dict[str, Any] = field(default_factory=dict)
     """Overrides of the training env (density, size, max_steps, ...)."""
     physics: dict[str, Any] = field(default_factory=dict)
