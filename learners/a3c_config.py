@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from learners.policy import PolicyConfig
@@ -92,6 +92,20 @@ class TrainSpec:
     env: NavConfig
     policy: PolicyConfig
     a3c: A3CConfig
+    backend: str = "grid"
+    """Env backend the workers train on: ``grid`` (the numpy batch) or ``mujoco``."""
+    physics: Mapping[str, Any] = field(default_factory=dict)
+    """MuJoCo backend options (``mjnav.physics.config.PhysicsConfig`` keys)."""
+
+    def __post_init__(self) -> None:
+        if self.backend not in ("grid", "mujoco"):
+            raise ValueError(f"backend={self.backend!r} is invalid: expected 'grid' or 'mujoco'")
+        if self.physics and self.backend != "mujoco":
+            raise ValueError(f"physics options {sorted(self.physics)} need backend='mujoco'")
+        if self.physics:
+            from mjnav.physics.config import PhysicsConfig
+
+            PhysicsConfig.from_dict(dict(self.physics))
 
     @classmethod
     def build(
@@ -99,6 +113,8 @@ class TrainSpec:
         env: NavConfig | None = None,
         policy: Mapping[str, Any] | None = None,
         a3c: Mapping[str, Any] | None = None,
+        backend: str = "grid",
+        physics: Mapping[str, Any] | None = None,
     ) -> TrainSpec:
         """A spec from an env config and override dicts; env-derived policy fields filled in."""
         env = env or NavConfig(comm_bits=6)
@@ -110,15 +126,18 @@ class TrainSpec:
             )
         derived = {k: getattr(env, k) for k in ENV_DERIVED}
         policy_config = _dataclass_from(PolicyConfig, {**overrides, **derived})
-        return cls(env, policy_config, _dataclass_from(A3CConfig, dict(a3c or {})))
+        a3c_config = _dataclass_from(A3CConfig, dict(a3c or {}))
+        return cls(env, policy_config, a3c_config, backend, dict(physics or {}))
 
     def to_dict(self) -> dict[str, Any]:
-        return {"env": as_dict(self.env), "policy": as_dict(self.policy), "a3c": as_dict(self.a3c)}
+        return {"env": as_dict(self.env), "policy": as_dict(self.policy), "a3c": as_dict(self.a3c),
+                "backend": self.backend, "physics": dict(self.physics)}  # fmt: skip
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> TrainSpec:
         policy = {k: v for k, v in data.get("policy", {}).items() if k not in ENV_DERIVED}
-        return cls.build(NavConfig.from_dict(data.get("env", {})), policy, data.get("a3c", {}))
+        return cls.build(NavConfig.from_dict(data.get("env", {})), policy, data.get("a3c", {}),
+                         data.get("backend", "grid"), data.get("physics", {}))  # fmt: skip
 
 
 def _dataclass_from(cls: type, values: dict[str, Any]) -> Any:

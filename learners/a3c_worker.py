@@ -28,6 +28,7 @@ from torch import Tensor, nn
 
 from learners.a3c_config import TrainSpec
 from learners.acting import team_step
+from learners.env_batch import make_batch_env
 from learners.policy import PolicyOutput, make_policies, sample_moves
 from learners.returns import actor_critic_loss, n_step_returns
 from learners.shared_adam import SharedAdam
@@ -157,6 +158,38 @@ def apply_gradients(local: nn.ModuleList, optimizer: SharedAdam, max_grad_norm: 
     return norm
 
 
+def start_worker(spec: TrainSpec, seed: int) -> tuple[BatchGridWorld, nn.ModuleList, WorkerState]:
+    """A worker's env copies, local models and carried state, all seeded from ``seed``.
+
+    Shared by the process workers here and the Ray actors (``learners.ray_a3c``).
+    """
+    # Seeding block of this worker: torch's global RNG drives move, message and
+    # abstractor sampling; the env copies are seeded from the same seed.
+    torch.manual_seed(seed)
+    # Built here, in the worker: MuJoCo envs create their renderers in this process.
+    env = make_batch_env(spec.env, spec.a3c.envs_per_worker, spec.backend, spec.physics)
+    local = make_policies(spec.policy)
+    n = env.num_envs
+    state = WorkerState(
+        env.reset(seed % 2**31),
+        [p.initial_state(n) for p in local],
+        np.zeros((n, spec.env.n_agents)),
+    )
+    return env, local, state
+
+
+def rollout_gradients(
+    local: nn.ModuleList, env: BatchGridWorld, state: WorkerState, spec: TrainSpec
+) -> tuple[Rollout, dict[str, float]]:
+    """One ``t_max``-step rollout and its backward pass: ``local``'s grads hold the loss's."""
+    state.detach()
+    rollout = collect(local, env, state, spec.a3c.t_max)
+    loss, losses = rollout_loss(local, rollout, state, spec)
+    local.zero_grad(set_to_none=True)
+    loss.backward()
+    return rollout, losses
+
+
 def worker_main(
     rank: int, seed: int, spec: TrainSpec, shared: nn.ModuleList, optimizer: SharedAdam,
     steps: Any, stop: Any, queue: Any,
@@ -173,29 +206,17 @@ def run_worker(
     rank: int, seed: int, spec: TrainSpec, shared: nn.ModuleList, optimizer: SharedAdam,
     steps: Any, stop: Any, queue: Any,
 ) -> None:  # fmt: skip
-    # Seeding block of this worker: torch's global RNG drives move, message and
-    # abstractor sampling; the env copies are seeded from the same seed.
     torch.set_num_threads(1)
-    torch.manual_seed(seed)
-    env = BatchGridWorld(spec.env, spec.a3c.envs_per_worker)
-    local = make_policies(spec.policy)
-    n = env.num_envs
-    state = WorkerState(
-        env.reset(seed % 2**31),
-        [p.initial_state(n) for p in local],
-        np.zeros((n, spec.env.n_agents)),
-    )
+    env, local, state = start_worker(spec, seed)
     while not stop.is_set() and steps.value < spec.a3c.total_steps:
         local.load_state_dict(shared.state_dict())
-        state.detach()
-        rollout = collect(local, env, state, spec.a3c.t_max)
-        loss, losses = rollout_loss(local, rollout, state, spec)
-        local.zero_grad(set_to_none=True)
-        loss.backward()
+        rollout, losses = rollout_gradients(local, env, state, spec)
         losses["grad_norm"] = apply_gradients(local, optimizer, spec.a3c.max_grad_norm)
-        taken = spec.a3c.t_max * n
+        taken = spec.a3c.t_max * env.num_envs
         with steps.get_lock():
             steps.value += taken
         queue.put(
             ("update", rank, {"steps": taken, "episodes": rollout.episodes, "losses": losses})
         )
+    if hasattr(env, "close"):  # MuJoCo envs close their renderers in this process
+        env.close()

@@ -230,7 +230,7 @@ def validate_scenario(scenario: Scenario) -> None:
     for variant in scenario.variants:
         merged = scenario.variant_config(variant)
         try:
-            train_spec(merged, seed=h.seeds[0])
+            train_spec(merged, seed=h.seeds[0], backend=h.backend)
         except ConfigError as exc:
             raise ConfigError(f"{where}: variant {variant.name!r}: {exc}") from None
         for spec in scenario.evals:

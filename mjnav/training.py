@@ -18,7 +18,12 @@ from mjnav.config import ConfigError, NavConfig
 from mjnav.errors import UserError
 
 
-def train_spec(tables: Mapping[str, Mapping[str, Any]], seed: int | None = None) -> Any:
+def train_spec(
+    tables: Mapping[str, Mapping[str, Any]],
+    seed: int | None = None,
+    backend: str = "grid",
+    physics: Mapping[str, Any] | None = None,
+) -> Any:
     """A ``TrainSpec`` from ``{"env": ..., "policy": ..., "train": ...}`` tables."""
     from learners.a3c_config import TrainSpec
 
@@ -30,7 +35,7 @@ def train_spec(tables: Mapping[str, Mapping[str, Any]], seed: int | None = None)
         a3c["seed"] = seed
     try:
         env = NavConfig.from_dict(tables.get("env", {}))
-        return TrainSpec.build(env, tables.get("policy", {}), a3c)
+        return TrainSpec.build(env, tables.get("policy", {}), a3c, backend, physics)
     except ConfigError:
         raise
     except (ValueError, TypeError) as exc:

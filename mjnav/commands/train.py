@@ -29,6 +29,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="training engine (default: the scenario's, local)",
     )
+    parser.add_argument(
+        "--backend",
+        choices=("grid", "mujoco"),
+        help="env backend the workers train on (default: the scenario's, grid)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -45,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
             if value < 1:
                 raise UserError(f"--{key.replace('_', '-')} must be at least 1, got {value}")
             tables["train"][key] = value
-    spec = train_spec(tables, seed=seed)
+    spec = train_spec(tables, seed=seed, backend=args.backend or scenario.header.backend)
     out = Path(args.out or Path("runs") / scenario.name / variant.name / f"seed_{seed}")
     row = run_training(spec, out, args.quiet)
     print(
