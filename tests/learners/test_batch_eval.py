@@ -4,8 +4,8 @@ import pytest
 import torch
 
 import mjnav
-from learners.acting import PolicyAgent
 from learners.a3c_config import TrainSpec
+from learners.acting import PolicyAgent
 from learners.batch_eval import evaluate_batch
 from learners.evaluate import evaluate
 from learners.policy import make_policies
@@ -33,7 +33,7 @@ def test_greedy_batch_evaluation_equals_the_sequential_one(abstractor):
         env, PolicyAgent(policies, env.possible_agents, env_cfg.size, True), 12, seed=40
     )
     assert batched == sequential
-    assert 0.0 < batched["timeout"].mean or batched["team_success"].mean > 0.0
+    assert batched["timeout"].mean > 0.0 or batched["team_success"].mean > 0.0
 
 
 def test_episode_count_is_checked():
