@@ -70,7 +70,10 @@ def run_scenario(
 
 
 def train_phase(scenario, variant, seed, out, budget, log, quiet) -> None:
-    from learners.a3c import train
+    if scenario.header.trainer == "ray":  # joins RAY_ADDRESS when set (see docs/ray.md)
+        from learners.ray_a3c import train
+    else:
+        from learners.a3c import train
 
     directory = seed_dir(out, variant, seed)
     done = directory / "train_done.json"

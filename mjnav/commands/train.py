@@ -25,9 +25,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, help="override [train] workers")
     parser.add_argument(
         "--trainer",
-        choices=("local",),
+        choices=("local", "ray"),
         default=None,
-        help="training engine (default: the scenario's, local)",
+        help="training engine (default: the scenario's, local); ray needs the [ray] extra",
+    )
+    parser.add_argument(
+        "--address",
+        help="Ray cluster to join (auto, HOST:6379, ray://HOST:10001; default: RAY_ADDRESS "
+        "or a Ray instance on this machine); --trainer ray only",
+    )
+    parser.add_argument(
+        "--ray-num-cpus-per-worker", type=float, help="CPUs each Ray rollout actor reserves (1)"
+    )
+    parser.add_argument(
+        "--ray-num-gpus-per-worker",
+        type=float,
+        help="GPUs each Ray rollout actor reserves, for EGL rendering (0)",
     )
     parser.add_argument(
         "--backend",
@@ -52,7 +65,8 @@ def run(args: argparse.Namespace) -> int:
             tables["train"][key] = value
     spec = train_spec(tables, seed=seed, backend=args.backend or scenario.header.backend)
     out = Path(args.out or Path("runs") / scenario.name / variant.name / f"seed_{seed}")
-    row = run_training(spec, out, args.quiet)
+    trainer = args.trainer or scenario.header.trainer
+    row = run_training(spec, out, args.quiet, trainer, ray_options(args, trainer))
     print(
         f"trained {scenario.name}/{variant.name} seed {seed} in {out}: step {row['step']:,}, "
         f"team success {row['team_success']:.3f}, SPL {row['spl']:.3f}, "
@@ -61,10 +75,38 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_training(spec, out: Path, quiet: bool) -> dict:
+def ray_options(args: argparse.Namespace, trainer: str) -> dict:
+    """The Ray-only flags given, as ``learners.ray_a3c.RayOptions`` fields."""
+    given = {
+        "address": args.address,
+        "ray_num_cpus_per_worker": args.ray_num_cpus_per_worker,
+        "ray_num_gpus_per_worker": args.ray_num_gpus_per_worker,
+    }
+    given = {k: v for k, v in given.items() if v is not None}
+    if given and trainer != "ray":
+        flags = ", ".join("--" + k.replace("_", "-") for k in given)
+        raise UserError(f"{flags} need --trainer ray (the trainer is {trainer!r})")
+    return given
+
+
+def run_training(
+    spec, out: Path, quiet: bool, trainer: str = "local", options: dict | None = None
+) -> dict:
     from learners.a3c import TrainingError, train
 
     try:
+        if trainer == "ray":
+            return run_ray(spec, out, quiet, options or {})
         return train(spec, out, quiet=quiet)
     except TrainingError as exc:
         raise UserError(str(exc).splitlines()[0]) from None
+
+
+def run_ray(spec, out: Path, quiet: bool, options: dict) -> dict:
+    from learners.ray_a3c import RayOptions, train
+
+    try:
+        ray_options = RayOptions(**options)
+    except ValueError as exc:
+        raise UserError(f"bad Ray option: {exc}") from None
+    return train(spec, out, quiet=quiet, options=ray_options)

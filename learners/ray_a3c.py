@@ -1,0 +1,381 @@
+"""A3C on a Ray cluster: the same algorithm as ``learners.a3c``, rollouts on Ray actors.
+
+Rollout workers are Ray actors (``RolloutWorker``), each with its own env copies
+(``mjnav.batch.BatchGridWorld``, built inside the actor, as a renderer would be) and its
+own model copy. ``compute_gradients(weights, seed)`` loads the weights, runs one
+``t_max``-step rollout with the local backend's kernels (``learners.a3c_worker``) and
+returns the clipped gradients and the rollout's stats.
+
+The learner (this process) holds the global models and a plain ``torch.optim.Adam``
+with the paper's settings. It applies each gradient as it arrives (``ray.wait`` with
+``num_returns=1``) and sends the fresh weights back to that worker with its next task,
+so updates are asynchronous as in Mnih et al. 2016, but serial: the learner is the only
+writer, which is what lets the actors live on other machines.
+
+Everything else is the local backend's: the run directory (``config.json``,
+``checkpoint.pt``, ``metrics.csv``, ``tb/``), the progress bar, the evaluation rows,
+and the checkpoint format (``learners.a3c.build`` / ``save``), so a run moves between
+the two backends in either direction.
+
+Faults: an actor that dies is restarted by Ray (``max_restarts``) and its task is
+resubmitted by the learner; a task that raises is resubmitted; an actor that returns
+nothing for ``worker_timeout_s`` (hung, or not schedulable) is killed and replaced.
+Each of these counts against ``A3CConfig.max_restarts``; past it training stops with a
+``TrainingError`` naming the worker and the cause. The learner never blocks: every
+``ray.wait`` has a timeout.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+from tqdm import tqdm
+
+from learners.a3c import (
+    RunState,
+    TrainingError,
+    build,
+    log_update,
+    record_evaluation,
+    save,
+    tensorboard_writer,
+    trim_csv,
+)
+from learners.a3c_config import TrainSpec
+from learners.a3c_worker import rollout_gradients, start_worker
+from mjnav.errors import UserError
+
+__all__ = ["RayLearner", "RayOptions", "RolloutWorker", "learner_adam", "train"]
+
+INSTALL_HINT = (
+    "the ray trainer needs Ray, which is not installed: "
+    'pip install -e ".[ray]"  (or: pip install "ray>=2.9")'
+)
+#: Seconds each ``ray.wait`` blocks before the learner looks for hung actors.
+POLL_S = 0.5
+
+
+@dataclass(frozen=True)
+class RayOptions:
+    """Ray-only settings of a run (the A3C hyperparameters stay in ``A3CConfig``)."""
+
+    address: str | None = None
+    """Cluster to join: ``"auto"``, ``"HOST:6379"`` or ``"ray://HOST:10001"``; None joins
+    ``RAY_ADDRESS`` when set, else starts a Ray instance on this machine."""
+    ray_num_cpus_per_worker: float = 1.0
+    """CPUs each rollout actor reserves (its torch threads: this, rounded down, ≥ 1)."""
+    ray_num_gpus_per_worker: float = 0.0
+    """GPUs each rollout actor reserves (EGL rendering on GPU nodes); fractions share one."""
+
+    def __post_init__(self) -> None:
+        if self.address is not None and (not isinstance(self.address, str) or not self.address):
+            raise ValueError(
+                f"address={self.address!r} is invalid: expected 'auto', 'HOST:PORT' or None"
+            )
+        cpus, gpus = self.ray_num_cpus_per_worker, self.ray_num_gpus_per_worker
+        if isinstance(cpus, bool) or not isinstance(cpus, int | float) or not cpus > 0:
+            raise ValueError(f"ray_num_cpus_per_worker={cpus!r} is invalid: expected > 0")
+        if isinstance(gpus, bool) or not isinstance(gpus, int | float) or not gpus >= 0:
+            raise ValueError(f"ray_num_gpus_per_worker={gpus!r} is invalid: expected ≥ 0")
+
+
+def require_ray() -> Any:
+    """The ``ray`` module, or a one-line ``UserError`` with the install command."""
+    try:
+        import ray
+    except ImportError:
+        raise UserError(INSTALL_HINT) from None
+    return ray
+
+
+def learner_adam(
+    params: Iterable[nn.Parameter],
+    lr: float = 1e-4,
+    betas: tuple[float, float] = (0.9, 0.999),
+    eps: float = 1e-8,
+) -> torch.optim.Adam:
+    """A plain Adam whose state_dict has ``SharedAdam``'s format, even before a step.
+
+    ``foreach=False`` as in ``SharedAdam`` (the saved param_groups then agree), and the
+    state created eagerly the same way: a local run resuming a Ray checkpoint written
+    before the first update must still find a state to share with its workers.
+    """
+    optimizer = torch.optim.Adam(params, lr=lr, betas=betas, eps=eps, foreach=False)
+    for group in optimizer.param_groups:
+        for p in group["params"]:
+            optimizer.state[p] = {
+                "step": torch.zeros(()),
+                "exp_avg": torch.zeros_like(p, memory_format=torch.preserve_format),
+                "exp_avg_sq": torch.zeros_like(p, memory_format=torch.preserve_format),
+            }
+    return optimizer
+
+
+def gpu_render_env(gpu_ids: list[Any], environ: dict[str, str]) -> dict[str, str]:
+    """Environment variables an actor given ``gpu_ids`` sets before MuJoCo is imported.
+
+    Ray sets ``CUDA_VISIBLE_DEVICES`` to the actor's GPUs; MuJoCo's EGL backend orders
+    EGL devices by it, so visible device 0 is the actor's own GPU. Values already set
+    (by the user, or a ``runtime_env``) win.
+    """
+    if not gpu_ids:
+        return {}
+    wanted = {"MUJOCO_GL": "egl", "MUJOCO_EGL_DEVICE_ID": "0"}
+    return {k: v for k, v in wanted.items() if k not in environ}
+
+
+class RolloutWorker:
+    """One rollout actor: env copies and a model copy; computes gradients on demand."""
+
+    def __init__(self, spec: TrainSpec, rank: int, num_threads: int = 1):
+        import ray
+
+        os.environ.update(gpu_render_env(ray.get_gpu_ids(), dict(os.environ)))
+        torch.set_num_threads(num_threads)  # the CPUs Ray reserved for this actor
+        self.spec, self.rank = spec, rank
+        self.seed: int | None = None
+
+    def compute_gradients(self, weights: dict[str, np.ndarray], seed: int) -> dict[str, Any]:
+        """One rollout from ``weights``: clipped gradients (parameter order), steps, stats.
+
+        A ``seed`` other than the last one starts a fresh env, model and RNG stream
+        from it (the first task, and a task resubmitted after a failure).
+        """
+        if seed != self.seed:
+            self.close()  # MuJoCo envs free their renderers before new ones are made
+            self.env, self.local, self.state = start_worker(self.spec, seed)
+            self.seed = seed
+        self.local.load_state_dict({k: torch.tensor(v) for k, v in weights.items()})
+        rollout, losses = rollout_gradients(self.local, self.env, self.state, self.spec)
+        params = list(self.local.parameters())
+        losses["grad_norm"] = float(nn.utils.clip_grad_norm_(params, self.spec.a3c.max_grad_norm))
+        return {
+            "grads": [None if p.grad is None else p.grad.numpy() for p in params],
+            "steps": self.spec.a3c.t_max * self.env.num_envs,
+            "episodes": rollout.episodes,
+            "losses": losses,
+        }
+
+    def close(self) -> None:
+        env = getattr(self, "env", None)
+        if env is not None and hasattr(env, "close"):
+            env.close()
+
+
+class RayLearner:
+    """Creates, feeds, watches and replaces the rollout actors."""
+
+    def __init__(self, state: RunState, options: RayOptions):
+        import ray
+
+        self.ray, self.state, self.options = ray, state, options
+        cfg = state.spec.a3c
+        # max_task_retries=0: a failed task comes back to the learner, which counts it
+        # and resubmits it with the current weights, instead of Ray replaying stale ones.
+        self.actor_class = ray.remote(
+            num_cpus=options.ray_num_cpus_per_worker,
+            num_gpus=options.ray_num_gpus_per_worker,
+            max_restarts=cfg.max_restarts,
+            max_task_retries=0,
+        )(RolloutWorker)
+        self.actors: dict[int, Any] = {}
+        self.deaths: dict[int, int] = {}  # of the current actor of each rank
+        self.seeds: dict[int, int] = {}
+        self.pending: dict[Any, int] = {}  # task ref → rank
+        self.sent_at: dict[int, float] = {}
+
+    def spawn(self, rank: int) -> None:
+        threads = max(1, int(self.options.ray_num_cpus_per_worker))
+        self.actors[rank] = self.actor_class.remote(self.state.spec, rank, threads)
+        self.deaths[rank] = 0
+        self.reseed(rank)
+
+    def reseed(self, rank: int) -> None:
+        c, spec = self.state.counters, self.state.spec
+        entropy = [spec.a3c.seed, rank, c.generation, c.restarts]
+        self.seeds[rank] = int(np.random.SeedSequence(entropy).generate_state(1)[0])
+
+    def submit(self, rank: int) -> None:
+        """Send ``rank`` the current global weights with its next task."""
+        weights = {k: v.detach().numpy() for k, v in self.state.models.state_dict().items()}
+        ref = self.actors[rank].compute_gradients.remote(weights, self.seeds[rank])
+        self.pending[ref] = rank
+        self.sent_at[rank] = time.monotonic()
+
+    def next_result(self, timeout: float) -> tuple[int, dict[str, Any]] | None:
+        """The first finished task's (rank, result); None when none finished in time.
+
+        Failed and hung tasks are handled here (resubmitted, or ``TrainingError``).
+        """
+        ray = self.ray
+        ready, _ = ray.wait(list(self.pending), num_returns=1, timeout=timeout)
+        if not ready:
+            self.check_hung()
+            return None
+        rank = self.pending.pop(ready[0])
+        try:
+            return rank, ray.get(ready[0])
+        except ray.exceptions.RayActorError as exc:
+            if not isinstance(exc, ray.exceptions.ActorUnavailableError):
+                self.deaths[rank] += 1
+            self.failed(rank, f"its actor died ({first_line(exc)})")
+        except ray.exceptions.RayTaskError as exc:
+            self.failed(rank, f"its rollout raised {first_line(exc)}", detail=str(exc))
+        return None
+
+    def check_hung(self) -> None:
+        limit = self.state.spec.a3c.worker_timeout_s
+        for ref, rank in list(self.pending.items()):
+            silent = time.monotonic() - self.sent_at[rank]
+            if silent > limit:
+                del self.pending[ref]
+                self.ray.kill(self.actors[rank], no_restart=True)
+                self.deaths[rank] = self.state.spec.a3c.max_restarts + 1  # force a new actor
+                opts = self.options
+                self.failed(rank, f"no result for {silent:.0f} s (hung, or no node has "
+                            f"{opts.ray_num_cpus_per_worker} CPU and "
+                            f"{opts.ray_num_gpus_per_worker} GPU free); killed")  # fmt: skip
+
+    def failed(self, rank: int, why: str, detail: str = "") -> None:
+        """Count a failure of ``rank``; resubmit its task (to a new actor if needed)."""
+        c, cap = self.state.counters, self.state.spec.a3c.max_restarts
+        if c.restarts >= cap:
+            raise TrainingError(
+                f"worker {rank} failed: {why}, after {c.restarts} restart(s) of "
+                f"max_restarts={cap}; training stopped" + (f"\n{detail}" if detail else "")
+            )
+        c.restarts += 1
+        if self.deaths[rank] > cap:  # Ray will not restart this one: replace it
+            self.ray.kill(self.actors[rank], no_restart=True)
+            self.spawn(rank)
+            how = "replacing its actor"
+        else:
+            how = "resubmitting its task"
+        tqdm.write(f"worker {rank} failed: {why}; {how} ({c.restarts}/{cap})")
+        self.reseed(rank)
+        self.submit(rank)
+
+    def apply(self, grads: list[np.ndarray | None]) -> None:
+        """One Adam step of the global models with a worker's (clipped) gradients."""
+        params = [p for group in self.state.optimizer.param_groups for p in group["params"]]
+        if len(grads) != len(params):
+            raise TrainingError(f"a worker sent {len(grads)} gradients for {len(params)} params")
+        for p, g in zip(params, grads, strict=True):
+            p.grad = None if g is None else torch.tensor(g)  # a copy: Ray's arrays are read-only
+        self.state.optimizer.step()
+
+    def shutdown(self) -> None:
+        for actor in self.actors.values():
+            self.ray.kill(actor, no_restart=True)
+        self.actors.clear()
+        self.pending.clear()
+
+
+def first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return f"{type(exc).__name__}: {text.splitlines()[0] if text else ''}"
+
+
+def connect(options: RayOptions) -> bool:
+    """Join or start Ray; True when this call started it (and must shut it down)."""
+    ray = require_ray()
+    if ray.is_initialized():
+        return False
+    try:
+        if options.address is None and not os.environ.get("RAY_ADDRESS"):
+            ray.init(include_dashboard=False, log_to_driver=True)
+        else:
+            ray.init(address=options.address)
+    except ConnectionError as exc:
+        where = options.address or os.environ.get("RAY_ADDRESS")
+        raise UserError(f"cannot reach the Ray cluster at {where!r}: {exc}") from None
+    return True
+
+
+def train(
+    spec: TrainSpec,
+    run_dir: str | Path,
+    quiet: bool = False,
+    on_update: Callable[[RayLearner], None] | None = None,
+    options: RayOptions = RayOptions(),
+) -> dict[str, Any]:
+    """Train (or resume) in ``run_dir`` on Ray; returns the last evaluation row.
+
+    Same run directory and checkpoint as ``learners.a3c.train``. ``on_update`` is called
+    with the learner after every applied gradient (a hook for tests: it can kill an
+    actor, ``learner.actors[rank]``).
+    """
+    started = connect(options)
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    state = build(spec, run_dir, make_optimizer=learner_adam)
+    (run_dir / "config.json").write_text(json.dumps(spec.to_dict(), indent=2) + "\n")
+    trim_csv(run_dir / "metrics.csv", state.counters.step)
+    writer = tensorboard_writer(run_dir / "tb")
+    learner = RayLearner(state, options)
+    try:
+        return learn(state, learner, writer, quiet, on_update)
+    finally:
+        learner.shutdown()
+        if writer is not None:
+            writer.close()
+        if started:
+            learner.ray.shutdown()
+
+
+def learn(
+    state: RunState, learner: RayLearner, writer: Any, quiet: bool,
+    on_update: Callable[[RayLearner], None] | None,
+) -> dict[str, Any]:  # fmt: skip
+    """The learner's loop: apply gradients as they come, log, evaluate, checkpoint."""
+    c, cfg = state.counters, state.spec.a3c
+    per_task = cfg.t_max * cfg.envs_per_worker
+
+    def budget_left() -> bool:  # tasks in flight count: no rollout past the budget
+        return c.step + len(learner.pending) * per_task < cfg.total_steps
+
+    bar = tqdm(total=cfg.total_steps, initial=c.step, unit="step", disable=quiet, desc="a3c-ray")
+    start, base_wall, last_ckpt = time.monotonic(), c.wall_seconds, time.monotonic()
+    next_eval = (c.step // cfg.eval_every + 1) * cfg.eval_every
+    window: list[dict[str, float]] = []
+    row: dict[str, Any] = {}
+    for rank in range(cfg.workers):
+        learner.spawn(rank)
+        if budget_left():
+            learner.submit(rank)
+    while learner.pending:
+        got = learner.next_result(POLL_S)
+        if got is None:
+            continue
+        rank, result = got
+        learner.apply(result["grads"])
+        c.updates, c.step = c.updates + 1, c.step + result["steps"]
+        if budget_left():
+            learner.submit(rank)  # before logging and evaluating: the actor works meanwhile
+        c.episodes += len(result["episodes"])
+        c.wall_seconds = base_wall + time.monotonic() - start
+        bar.update(result["steps"])
+        window = (window + result["episodes"])[-100:]
+        log_update(writer, state, result["losses"], window)
+        if on_update is not None:
+            on_update(learner)
+        if c.step >= next_eval:
+            next_eval = (c.step // cfg.eval_every + 1) * cfg.eval_every
+            row = record_evaluation(state, writer, bar)
+        if time.monotonic() - last_ckpt > cfg.checkpoint_every_s:
+            save(state)
+            last_ckpt = time.monotonic()
+    bar.close()
+    if row.get("step") != c.step:
+        row = record_evaluation(state, writer, None)
+    save(state)
+    return row
