@@ -30,7 +30,7 @@ and of every evaluation is built once, so a typo fails before any training start
 from __future__ import annotations
 
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -155,12 +155,34 @@ def find_scenario(name_or_path: str | Path) -> Path:
     return candidate
 
 
-def load_scenario(name_or_path: str | Path, validate: bool = True) -> Scenario:
+def parse_override(text: str) -> tuple[str, str, Any]:
+    """``"env.size=9"`` → ("env", "size", 9); the value is read as TOML (strings quoted)."""
+    key, sep, raw = text.partition("=")
+    table, dot, name = key.strip().partition(".")
+    if not sep or not dot or table not in ("scenario", "env", "policy", "train") or not name:
+        raise ConfigError(
+            f"override {text!r} is invalid: expected TABLE.KEY=VALUE with TABLE one of "
+            "scenario, env, policy, train (e.g. env.size=9)"
+        )
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()  # a bare word: take it as a string
+    return table, name, value
+
+
+def load_scenario(
+    name_or_path: str | Path, validate: bool = True, overrides: Sequence[str] = ()
+) -> Scenario:
+    """Load a scenario; ``overrides`` (``TABLE.KEY=VALUE``) replace base-table values."""
     path = find_scenario(name_or_path)
     try:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    for text in overrides:
+        table, name, value = parse_override(text)
+        data.setdefault(table, {})[name] = value
     unknown = set(data) - set(TABLES)
     if unknown:
         raise ConfigError(f"{path}: unknown table(s) {sorted(unknown)}; expected {list(TABLES)}")

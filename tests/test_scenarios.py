@@ -239,3 +239,19 @@ def test_train_command(tmp_path, capsys):
     assert (out / "checkpoint.pt").exists() and (out / "config.json").exists()
     assert main(["train", str(path), "--variant", "nope"]) == 2
     assert Path(out / "metrics.csv").exists()
+
+
+def test_overrides_replace_base_values_and_are_checked(tmp_path):
+    from mjnav.scenario import parse_override
+
+    assert parse_override("env.size=9") == ("env", "size", 9)
+    assert parse_override("policy.relations='local8'") == ("policy", "relations", "local8")
+    assert parse_override("policy.abstractor=rgae") == ("policy", "abstractor", "rgae")
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY)
+    scenario = load_scenario(path, overrides=["env.size=9", "train.lr=0.001"])
+    assert scenario.env["size"] == 9 and scenario.train["lr"] == 0.001
+    with pytest.raises(ConfigError, match="TABLE.KEY=VALUE"):
+        load_scenario(path, overrides=["size=9"])
+    with pytest.raises(ConfigError, match="sise"):
+        load_scenario(path, overrides=["env.sise=9"])

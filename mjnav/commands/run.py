@@ -26,6 +26,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--episodes", type=int, help="cap episodes of every evaluation")
     parser.add_argument("--seeds", type=int, help="use only the first N seeds")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="TABLE.KEY=VALUE",
+        help="override a base-table value, e.g. --set env.size=9 (repeatable)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
@@ -37,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
         value = getattr(args, key)
         if value is not None and value < 1:
             raise UserError(f"--{key.replace('_', '-')} must be at least 1, got {value}")
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario, overrides=args.set)
     out = Path(args.out or Path("runs") / scenario.name)
     budget = Budget(args.total_steps, args.episodes, args.seeds)
     command = "mjnav " + " ".join(shlex.quote(a) for a in sys.argv[1:])

@@ -47,6 +47,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=("grid", "mujoco"),
         help="env backend the workers train on (default: the scenario's, grid)",
     )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="TABLE.KEY=VALUE",
+        help="override a base-table value, e.g. --set env.size=9 (repeatable)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -54,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     from mjnav.scenario import load_scenario
     from mjnav.training import train_spec
 
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario, overrides=args.set)
     variant = scenario.variant(args.variant) if args.variant else scenario.variants[0]
     seed = scenario.header.seeds[0] if args.seed is None else args.seed
     tables = scenario.variant_config(variant)
@@ -85,7 +92,8 @@ def ray_options(args: argparse.Namespace, trainer: str) -> dict:
     given = {k: v for k, v in given.items() if v is not None}
     if given and trainer != "ray":
         flags = ", ".join("--" + k.replace("_", "-") for k in given)
-        raise UserError(f"{flags} need --trainer ray (the trainer is {trainer!r})")
+        verb = "needs" if len(given) == 1 else "need"
+        raise UserError(f"{flags} {verb} --trainer ray (the trainer is {trainer!r})")
     return given
 
 
