@@ -62,6 +62,8 @@ INSTALL_HINT = (
 )
 #: Seconds each ``ray.wait`` blocks before the learner looks for hung actors.
 POLL_S = 0.5
+#: Seconds before a task is resubmitted to an actor that Ray is restarting.
+RETRY_S = 0.2
 
 
 @dataclass(frozen=True)
@@ -192,11 +194,16 @@ class RayLearner:
         self.seeds: dict[int, int] = {}
         self.pending: dict[Any, int] = {}  # task ref → rank
         self.sent_at: dict[int, float] = {}
+        self.down_since: dict[int, float] = {}  # ranks whose actor is being restarted
+        self.retry_at: dict[int, float] = {}  # ranks to resubmit to once their actor is back
+        self.last_rank: int | None = None
+        """The worker whose gradient was applied last (for ``on_update`` hooks)."""
 
     def spawn(self, rank: int) -> None:
         threads = max(1, int(self.options.ray_num_cpus_per_worker))
         self.actors[rank] = self.actor_class.remote(self.state.spec, rank, threads)
         self.deaths[rank] = 0
+        self.down_since.pop(rank, None)
         self.reseed(rank)
 
     def reseed(self, rank: int) -> None:
@@ -211,26 +218,56 @@ class RayLearner:
         self.pending[ref] = rank
         self.sent_at[rank] = time.monotonic()
 
+    def busy(self) -> bool:
+        """Tasks in flight or waiting to be resubmitted."""
+        return bool(self.pending or self.retry_at)
+
+    def in_flight(self) -> int:
+        return len(self.pending) + len(self.retry_at)
+
     def next_result(self, timeout: float) -> tuple[int, dict[str, Any]] | None:
         """The first finished task's (rank, result); None when none finished in time.
 
         Failed and hung tasks are handled here (resubmitted, or ``TrainingError``).
         """
-        ray = self.ray
+        ray, now = self.ray, time.monotonic()
+        for rank in [r for r, due in self.retry_at.items() if due <= now]:
+            del self.retry_at[rank]
+            self.submit(rank)
+        if not self.pending:
+            time.sleep(RETRY_S)
+            return None
         ready, _ = ray.wait(list(self.pending), num_returns=1, timeout=timeout)
         if not ready:
             self.check_hung()
             return None
         rank = self.pending.pop(ready[0])
         try:
-            return rank, ray.get(ready[0])
+            result = ray.get(ready[0])
         except ray.exceptions.RayActorError as exc:
-            if not isinstance(exc, ray.exceptions.ActorUnavailableError):
-                self.deaths[rank] += 1
-            self.failed(rank, f"its actor died ({first_line(exc)})")
+            self.actor_failed(rank, exc)
+            return None
         except ray.exceptions.RayTaskError as exc:
             self.failed(rank, f"its rollout raised {first_line(exc)}", detail=str(exc))
-        return None
+            return None
+        self.down_since.pop(rank, None)
+        self.last_rank = rank
+        return rank, result
+
+    def actor_failed(self, rank: int, exc: Exception) -> None:
+        """``rank``'s actor died (Ray restarts it) or is still restarting (retry soon)."""
+        now, limit = time.monotonic(), self.state.spec.a3c.worker_timeout_s
+        restarting = isinstance(exc, self.ray.exceptions.ActorUnavailableError)
+        if restarting and rank in self.down_since:  # its death is counted already
+            if now - self.down_since[rank] <= limit:
+                self.retry_at[rank] = now + RETRY_S
+                return
+            self.deaths[rank] = self.state.spec.a3c.max_restarts + 1  # force a new actor
+            self.failed(rank, f"its actor did not come back in {limit:.0f} s")
+            return
+        self.down_since.setdefault(rank, now)
+        self.deaths[rank] += 1
+        self.failed(rank, f"its actor died ({first_line(exc)})", later=restarting)
 
     def check_hung(self) -> None:
         limit = self.state.spec.a3c.worker_timeout_s
@@ -238,15 +275,15 @@ class RayLearner:
             silent = time.monotonic() - self.sent_at[rank]
             if silent > limit:
                 del self.pending[ref]
-                self.ray.kill(self.actors[rank], no_restart=True)
                 self.deaths[rank] = self.state.spec.a3c.max_restarts + 1  # force a new actor
                 opts = self.options
                 self.failed(rank, f"no result for {silent:.0f} s (hung, or no node has "
                             f"{opts.ray_num_cpus_per_worker} CPU and "
                             f"{opts.ray_num_gpus_per_worker} GPU free); killed")  # fmt: skip
 
-    def failed(self, rank: int, why: str, detail: str = "") -> None:
-        """Count a failure of ``rank``; resubmit its task (to a new actor if needed)."""
+    def failed(self, rank: int, why: str, detail: str = "", later: bool = False) -> None:
+        """Count a failure of ``rank`` and resubmit its task: now, soon (``later``, while
+        Ray restarts its actor), or to a new actor when Ray will not restart it."""
         c, cap = self.state.counters, self.state.spec.a3c.max_restarts
         if c.restarts >= cap:
             raise TrainingError(
@@ -254,15 +291,17 @@ class RayLearner:
                 f"max_restarts={cap}; training stopped" + (f"\n{detail}" if detail else "")
             )
         c.restarts += 1
-        if self.deaths[rank] > cap:  # Ray will not restart this one: replace it
+        replace = self.deaths[rank] > cap
+        how = "replacing its actor" if replace else "resubmitting its task"
+        tqdm.write(f"worker {rank} failed: {why}; {how} ({c.restarts}/{cap})")
+        if replace:
             self.ray.kill(self.actors[rank], no_restart=True)
             self.spawn(rank)
-            how = "replacing its actor"
-        else:
-            how = "resubmitting its task"
-        tqdm.write(f"worker {rank} failed: {why}; {how} ({c.restarts}/{cap})")
         self.reseed(rank)
-        self.submit(rank)
+        if later and not replace:
+            self.retry_at[rank] = time.monotonic() + RETRY_S
+        else:
+            self.submit(rank)
 
     def apply(self, grads: list[np.ndarray | None]) -> None:
         """One Adam step of the global models with a worker's (clipped) gradients."""
@@ -278,6 +317,7 @@ class RayLearner:
             self.ray.kill(actor, no_restart=True)
         self.actors.clear()
         self.pending.clear()
+        self.retry_at.clear()
 
 
 def first_line(exc: BaseException) -> str:
@@ -341,7 +381,7 @@ def learn(
     per_task = cfg.t_max * cfg.envs_per_worker
 
     def budget_left() -> bool:  # tasks in flight count: no rollout past the budget
-        return c.step + len(learner.pending) * per_task < cfg.total_steps
+        return c.step + learner.in_flight() * per_task < cfg.total_steps
 
     bar = tqdm(total=cfg.total_steps, initial=c.step, unit="step", disable=quiet, desc="a3c-ray")
     start, base_wall, last_ckpt = time.monotonic(), c.wall_seconds, time.monotonic()
@@ -352,7 +392,7 @@ def learn(
         learner.spawn(rank)
         if budget_left():
             learner.submit(rank)
-    while learner.pending:
+    while learner.busy():
         got = learner.next_result(POLL_S)
         if got is None:
             continue
