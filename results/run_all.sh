@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# The reduced runs behind results/: every scenario, in order, on this machine's 2 cores.
+# Reduced: 9×9 mazes (128-step episodes) instead of 15×15 (1024), 100k training steps
+# per run, lr 1e-3 instead of the paper's 1e-4, one seed; see results/README.md.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+R="--set env.size=9 --set env.max_steps=128 --set train.lr=0.001 --total-steps 100000 --quiet"
+copy() {  # copy a run's report and plots (not checkpoints or videos) into results/
+  mkdir -p "results/$2/plots"
+  cp "runs/$1/report.md" "results/$2/report.md"
+  cp runs/"$1"/plots/*.png "results/$2/plots/" 2>/dev/null || true
+}
+mjnav run quickstart --quiet && copy quickstart quickstart
+mjnav run sim2grid --quiet && copy sim2grid sim2grid
+mjnav run paper_fig2_abstraction $R --episodes 200 && copy paper_fig2_abstraction paper_fig2_abstraction
+mjnav run paper_fig3_generalization $R --episodes 300 --out runs/paper_fig2_abstraction \
+  && copy paper_fig2_abstraction paper_fig3_generalization
+mjnav run paper_fig4_relations $R --episodes 200 && copy paper_fig4_relations paper_fig4_relations
+mjnav run paper_fig5_comm $R --episodes 200 && copy paper_fig5_comm paper_fig5_comm
