@@ -18,6 +18,7 @@ the worker fails, just before it exits with code 1.
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import traceback
 from dataclasses import dataclass, field
 from typing import Any
@@ -208,7 +209,10 @@ def run_worker(
 ) -> None:  # fmt: skip
     torch.set_num_threads(1)
     env, local, state = start_worker(spec, seed)
+    parent = mp.parent_process()
     while not stop.is_set() and steps.value < spec.a3c.total_steps:
+        if parent is not None and not parent.is_alive():
+            break  # the trainer was killed: do not train on as an orphan
         local.load_state_dict(shared.state_dict())
         rollout, losses = rollout_gradients(local, env, state, spec)
         losses["grad_norm"] = apply_gradients(local, optimizer, spec.a3c.max_grad_norm)
