@@ -18,7 +18,6 @@ from mjnav.errors import UserError
 #: Command modules under ``mjnav.commands``, in the order ``--help`` lists them.
 COMMANDS: tuple[str, ...] = (
     "run",
-    "rollout",
     "train",
     "eval",
     "transfer",

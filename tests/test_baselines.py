@@ -1,4 +1,4 @@
-"""Baselines, the evaluation metrics and the rollout command."""
+"""Baselines, the evaluation metrics and ``mjnav eval --policy``."""
 
 import json
 
@@ -53,18 +53,18 @@ def test_evaluation_is_seeded():
     assert a == b
 
 
-def test_rollout_command_prints_and_writes_json(tmp_path, capsys):
+def test_eval_command_prints_and_writes_json(tmp_path, capsys):
     out = tmp_path / "m.json"
-    assert main(["rollout", "--policy", "oracle", "--episodes", "5", "--json", str(out)]) == 0
+    assert main(["eval", "--policy", "oracle", "--episodes", "5", "--json", str(out)]) == 0
     text = capsys.readouterr().out
     assert "team_success" in text and "spl" in text
     data = json.loads(out.read_text())
     assert data["policy"] == "oracle" and data["metrics"]["team_success"]["n"] == 5
 
 
-def test_rollout_command_user_errors_exit_2(capsys):
-    assert main(["rollout", "--episodes", "0"]) == 2
+def test_eval_command_user_errors_exit_2(capsys):
+    assert main(["eval", "--policy", "random", "--episodes", "0"]) == 2
     assert "error: --episodes must be at least 1" in capsys.readouterr().err
-    assert main(["rollout", "--density", "1.5"]) == 2
+    assert main(["eval", "--policy", "random", "--density", "1.5"]) == 2
     err = capsys.readouterr().err
     assert "density=1.5 is invalid" in err and "Traceback" not in err
