@@ -184,3 +184,50 @@ def test_an_actor_no_node_can_host_stops_training_instead_of_hanging(tmp_path):
     cpu_only = RayOptions(ray_num_gpus_per_worker=1)  # the local instance has no GPU
     with pytest.raises(TrainingError, match=r"worker 0 failed: no result for 1 s .*1 GPU free"):
         train(spec, tmp_path, quiet=True, options=cpu_only)
+
+
+TINY_SCENARIO = """
+[scenario]
+name = "tiny_ray"
+seeds = [0]
+trainer = "ray"
+
+[env]
+size = 7
+max_steps = 25
+comm_bits = 2
+
+[policy]
+encoder_layers = 1
+hidden = 8
+core_size = 16
+head_hidden = 8
+
+[train]
+workers = 2
+envs_per_worker = 2
+t_max = 20
+total_steps = 80
+eval_every = 80
+eval_episodes = 2
+"""
+
+
+def test_mjnav_train_and_the_scenario_runner_dispatch_to_ray(tmp_path, monkeypatch, capsys):
+    from mjnav.cli import main
+    from mjnav.runner import Budget, train_phase
+    from mjnav.scenario import load_scenario
+
+    path = tmp_path / "tiny_ray.toml"
+    path.write_text(TINY_SCENARIO)
+    from learners import ray_a3c
+
+    calls: list[str] = []
+    learn = ray_a3c.learn
+    monkeypatch.setattr(ray_a3c, "learn", lambda *a: calls.append("ray") or learn(*a))
+    assert main(["train", str(path), "--out", str(tmp_path / "cli"), "--quiet"]) == 0
+    assert "step 80" in capsys.readouterr().out and calls == ["ray"]  # the header's trainer
+    scenario = load_scenario(path)
+    train_phase(scenario, scenario.variants[0], 0, tmp_path / "run", Budget(), print, True)
+    assert calls == ["ray", "ray"]
+    assert counters(tmp_path / "run" / "default" / "seed_0")["step"] == 80
