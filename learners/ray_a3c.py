@@ -1,28 +1,25 @@
 """A3C on a Ray cluster: the same algorithm as ``learners.a3c``, rollouts on Ray actors.
 
-Rollout workers are Ray actors (``RolloutWorker``), each with its own env copies
-(``mjnav.batch.BatchGridWorld``, built inside the actor, as a renderer would be) and its
-own model copy. ``compute_gradients(weights, seed)`` loads the weights, runs one
-``t_max``-step rollout with the local backend's kernels (``learners.a3c_worker``) and
-returns the clipped gradients and the rollout's stats.
+Each rollout worker is a Ray actor (``RolloutWorker``) with its own env copies (built
+inside the actor by ``learners.a3c_worker.start_worker``: the grid batch, or MuJoCo envs
+with their renderers) and its own model copy. ``compute_gradients(weights, seed)``
+runs one ``t_max``-step rollout with the local backend's kernels and returns the
+clipped gradients and the rollout's stats.
 
 The learner (this process) holds the global models and a plain ``torch.optim.Adam``
-with the paper's settings. It applies each gradient as it arrives (``ray.wait`` with
-``num_returns=1``) and sends the fresh weights back to that worker with its next task,
-so updates are asynchronous as in Mnih et al. 2016, but serial: the learner is the only
-writer, which is what lets the actors live on other machines.
+with the paper's settings. It applies each gradient as it arrives (``ray.wait``,
+``num_returns=1``) and sends the fresh weights to that worker with its next task:
+asynchronous updates as in Mnih et al. 2016, applied serially by the only writer,
+which is what lets the actors live on other machines. The run directory, progress
+bar, evaluation rows and checkpoint format are the local backend's (``build``,
+``save``, ``record_evaluation`` of ``learners.a3c``): a run moves between the two
+backends in either direction.
 
-Everything else is the local backend's: the run directory (``config.json``,
-``checkpoint.pt``, ``metrics.csv``, ``tb/``), the progress bar, the evaluation rows,
-and the checkpoint format (``learners.a3c.build`` / ``save``), so a run moves between
-the two backends in either direction.
-
-Faults: an actor that dies is restarted by Ray (``max_restarts``) and its task is
-resubmitted by the learner; a task that raises is resubmitted; an actor that returns
-nothing for ``worker_timeout_s`` (hung, or not schedulable) is killed and replaced.
-Each of these counts against ``A3CConfig.max_restarts``; past it training stops with a
-``TrainingError`` naming the worker and the cause. The learner never blocks: every
-``ray.wait`` has a timeout.
+Faults: a dead actor is restarted by Ray (``max_restarts``) and its task resubmitted;
+a task that raises is resubmitted; a task with no result for ``worker_timeout_s``
+(hung, or no node can host the actor) gets its actor replaced. Each counts against
+``A3CConfig.max_restarts``; past it a ``TrainingError`` names the worker and the
+cause. Every ``ray.wait`` has a timeout, so the learner never blocks on a lost actor.
 """
 
 from __future__ import annotations
@@ -40,16 +37,8 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
-from learners.a3c import (
-    RunState,
-    TrainingError,
-    build,
-    log_update,
-    record_evaluation,
-    save,
-    tensorboard_writer,
-    trim_csv,
-)
+from learners import a3c
+from learners.a3c import RunState, TrainingError
 from learners.a3c_config import TrainSpec
 from learners.a3c_worker import rollout_gradients, start_worker
 from mjnav.errors import UserError
@@ -83,11 +72,16 @@ class RayOptions:
             raise ValueError(
                 f"address={self.address!r} is invalid: expected 'auto', 'HOST:PORT' or None"
             )
-        cpus, gpus = self.ray_num_cpus_per_worker, self.ray_num_gpus_per_worker
-        if isinstance(cpus, bool) or not isinstance(cpus, int | float) or not cpus > 0:
-            raise ValueError(f"ray_num_cpus_per_worker={cpus!r} is invalid: expected > 0")
-        if isinstance(gpus, bool) or not isinstance(gpus, int | float) or not gpus >= 0:
-            raise ValueError(f"ray_num_gpus_per_worker={gpus!r} is invalid: expected ≥ 0")
+        for name, zero_ok in (
+            ("ray_num_cpus_per_worker", False),
+            ("ray_num_gpus_per_worker", True),
+        ):
+            value = getattr(self, name)
+            number = isinstance(value, int | float) and not isinstance(value, bool)
+            if not number or value < 0 or (value == 0 and not zero_ok):
+                raise ValueError(
+                    f"{name}={value!r} is invalid: expected {'≥' if zero_ok else '>'} 0"
+                )
 
 
 def require_ray() -> Any:
@@ -357,10 +351,10 @@ def train(
     started = connect(options)
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    state = build(spec, run_dir, make_optimizer=learner_adam)
+    state = a3c.build(spec, run_dir, make_optimizer=learner_adam)
     (run_dir / "config.json").write_text(json.dumps(spec.to_dict(), indent=2) + "\n")
-    trim_csv(run_dir / "metrics.csv", state.counters.step)
-    writer = tensorboard_writer(run_dir / "tb")
+    a3c.trim_csv(run_dir / "metrics.csv", state.counters.step)
+    writer = a3c.tensorboard_writer(run_dir / "tb")
     learner = RayLearner(state, options)
     try:
         return learn(state, learner, writer, quiet, on_update)
@@ -405,17 +399,17 @@ def learn(
         c.wall_seconds = base_wall + time.monotonic() - start
         bar.update(result["steps"])
         window = (window + result["episodes"])[-100:]
-        log_update(writer, state, result["losses"], window)
+        a3c.log_update(writer, state, result["losses"], window)
         if on_update is not None:
             on_update(learner)
         if c.step >= next_eval:
             next_eval = (c.step // cfg.eval_every + 1) * cfg.eval_every
-            row = record_evaluation(state, writer, bar)
+            row = a3c.record_evaluation(state, writer, bar)
         if time.monotonic() - last_ckpt > cfg.checkpoint_every_s:
-            save(state)
+            a3c.save(state)
             last_ckpt = time.monotonic()
     bar.close()
     if row.get("step") != c.step:
-        row = record_evaluation(state, writer, None)
-    save(state)
+        row = a3c.record_evaluation(state, writer, None)
+    a3c.save(state)
     return row

@@ -150,7 +150,12 @@ def test_each_adam_loads_the_others_state_and_steps_alike():
 
 @pytest.mark.parametrize(
     ("field", "value"),
-    [("ray_num_cpus_per_worker", 0), ("ray_num_gpus_per_worker", -1.0), ("address", "")],
+    [
+        ("ray_num_cpus_per_worker", 0),
+        ("ray_num_gpus_per_worker", -0.5),
+        ("address", ""),
+        ("ray_num_cpus_per_worker", "1"),
+    ],  # fmt: skip
 )
 def test_ray_options_are_checked(field, value):
     with pytest.raises(ValueError, match=field):
