@@ -96,11 +96,14 @@ def curve_stats(
         ]
     )
     mean = table.mean(axis=0)
-    ci = (
-        1.96 * table.std(axis=0, ddof=1) / math.sqrt(len(table))
-        if len(table) > 1
-        else np.zeros_like(mean)
-    )
+    if len(table) > 1:
+        ci = 1.96 * table.std(axis=0, ddof=1) / math.sqrt(len(table))
+    else:  # one seed: the interval of its evaluation episodes, as metrics.csv records it
+        rows = next(iter(per_seed.values()))
+        ci = np.array(
+            [next(r.get(f"{metric}_ci95", 0.0) for r in rows if r["step"] == s) for s in steps]
+        )
+        ci = np.nan_to_num(ci)
     return np.array(steps), mean, ci
 
 
@@ -118,7 +121,13 @@ def plot_curves(curves: dict, metric: str, path: Path, title: str) -> bool:
         steps, mean, ci = curve_stats(per_seed, metric)
         if steps.size == 0:
             continue
-        ax.plot(steps, mean, marker="o", markersize=3, label=f"{variant} ({len(per_seed)} seeds)")
+        ax.plot(
+            steps,
+            mean,
+            marker="o",
+            markersize=3,
+            label=f"{variant} ({len(per_seed)} seed{'s' if len(per_seed) > 1 else ''})",
+        )
         ax.fill_between(steps, mean - ci, mean + ci, alpha=0.2)
         drawn = True
     if drawn:
