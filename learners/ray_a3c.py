@@ -139,6 +139,7 @@ class RolloutWorker:
         torch.set_num_threads(num_threads)  # the CPUs Ray reserved for this actor
         self.spec, self.rank = spec, rank
         self.seed: int | None = None
+        self.restarted = ray.get_runtime_context().was_current_actor_reconstructed
 
     def compute_gradients(self, weights: dict[str, np.ndarray], seed: int) -> dict[str, Any]:
         """One rollout from ``weights``: clipped gradients (parameter order), steps, stats.
@@ -154,12 +155,15 @@ class RolloutWorker:
         rollout, losses = rollout_gradients(self.local, self.env, self.state, self.spec)
         params = list(self.local.parameters())
         losses["grad_norm"] = float(nn.utils.clip_grad_norm_(params, self.spec.a3c.max_grad_norm))
-        return {
+        result = {
             "grads": [None if p.grad is None else p.grad.numpy() for p in params],
             "steps": self.spec.a3c.t_max * self.env.num_envs,
             "episodes": rollout.episodes,
             "losses": losses,
+            "restarted": self.restarted,
         }
+        self.restarted = False  # a restart is reported once, with the first task after it
+        return result
 
     def close(self) -> None:
         env = getattr(self, "env", None)
@@ -244,6 +248,12 @@ class RayLearner:
         except ray.exceptions.RayTaskError as exc:
             self.failed(rank, f"its rollout raised {first_line(exc)}", detail=str(exc))
             return None
+        if result["restarted"] and rank not in self.down_since:
+            # It died between tasks and Ray restarted it unseen: count it, and give its
+            # next task a fresh seed (the restart replayed its first stream).
+            self.deaths[rank] += 1
+            self.count_failure(rank, "its actor died and Ray restarted it", "going on")
+            self.reseed(rank)
         self.down_since.pop(rank, None)
         self.last_rank = rank
         return rank, result
@@ -278,16 +288,9 @@ class RayLearner:
     def failed(self, rank: int, why: str, detail: str = "", later: bool = False) -> None:
         """Count a failure of ``rank`` and resubmit its task: now, soon (``later``, while
         Ray restarts its actor), or to a new actor when Ray will not restart it."""
-        c, cap = self.state.counters, self.state.spec.a3c.max_restarts
-        if c.restarts >= cap:
-            raise TrainingError(
-                f"worker {rank} failed: {why}, after {c.restarts} restart(s) of "
-                f"max_restarts={cap}; training stopped" + (f"\n{detail}" if detail else "")
-            )
-        c.restarts += 1
-        replace = self.deaths[rank] > cap
+        replace = self.deaths[rank] > self.state.spec.a3c.max_restarts
         how = "replacing its actor" if replace else "resubmitting its task"
-        tqdm.write(f"worker {rank} failed: {why}; {how} ({c.restarts}/{cap})")
+        self.count_failure(rank, why, how, detail)
         if replace:
             self.ray.kill(self.actors[rank], no_restart=True)
             self.spawn(rank)
@@ -296,6 +299,17 @@ class RayLearner:
             self.retry_at[rank] = time.monotonic() + RETRY_S
         else:
             self.submit(rank)
+
+    def count_failure(self, rank: int, why: str, how: str, detail: str = "") -> None:
+        """One more failure against ``max_restarts``; ``TrainingError`` past it."""
+        c, cap = self.state.counters, self.state.spec.a3c.max_restarts
+        if c.restarts >= cap:
+            raise TrainingError(
+                f"worker {rank} failed: {why}, after {c.restarts} restart(s) of "
+                f"max_restarts={cap}; training stopped" + (f"\n{detail}" if detail else "")
+            )
+        c.restarts += 1
+        tqdm.write(f"worker {rank} failed: {why}; {how} ({c.restarts}/{cap})")
 
     def apply(self, grads: list[np.ndarray | None]) -> None:
         """One Adam step of the global models with a worker's (clipped) gradients."""

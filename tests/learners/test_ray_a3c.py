@@ -71,9 +71,11 @@ def test_ray_trains_the_tiny_configuration_and_the_weights_change(tmp_path):
     assert (tmp_path / "run" / "config.json").exists()
 
 
-def kill_actor_once(log: list):
+def kill_actor_once(log: list, idle: bool = False):
     def hook(learner) -> None:
         if not log:
+            if idle:  # let its task finish first: Ray restarts it between two tasks
+                ray.wait([ref for ref, rank in learner.pending.items() if rank == 0], timeout=60)
             ray.kill(learner.actors[0], no_restart=False)  # Ray restarts it (max_restarts)
             log.append("killed")
         else:
@@ -82,12 +84,13 @@ def kill_actor_once(log: list):
     return hook
 
 
-def test_a_killed_actor_is_restarted_and_training_completes(tmp_path):
+@pytest.mark.parametrize("idle", [False, True], ids=["mid-task", "between-tasks"])
+def test_a_killed_actor_is_restarted_and_training_completes(tmp_path, idle):
     log: list = []
     spec = tiny_spec(total_steps=400, eval_every=400, max_restarts=1)
-    row = train(spec, tmp_path, quiet=True, on_update=kill_actor_once(log))
+    row = train(spec, tmp_path, quiet=True, on_update=kill_actor_once(log, idle))
     assert row["step"] == 400
-    assert counters(tmp_path)["restarts"] == 1
+    assert counters(tmp_path)["restarts"] == 1  # counted once, however Ray reported it
     assert 0 in log[1:]  # the restarted worker 0 delivered gradients again
 
 
