@@ -232,12 +232,12 @@ class RayLearner:
         for rank in [r for r, due in self.retry_at.items() if due <= now]:
             del self.retry_at[rank]
             self.submit(rank)
+        self.check_hung()  # every time: the others' results must not hide a hung actor
         if not self.pending:
             time.sleep(RETRY_S)
             return None
         ready, _ = ray.wait(list(self.pending), num_returns=1, timeout=timeout)
         if not ready:
-            self.check_hung()
             return None
         rank = self.pending.pop(ready[0])
         try:
@@ -274,16 +274,20 @@ class RayLearner:
         self.failed(rank, f"its actor died ({first_line(exc)})", later=restarting)
 
     def check_hung(self) -> None:
-        limit = self.state.spec.a3c.worker_timeout_s
-        for ref, rank in list(self.pending.items()):
-            silent = time.monotonic() - self.sent_at[rank]
-            if silent > limit:
-                del self.pending[ref]
-                self.deaths[rank] = self.state.spec.a3c.max_restarts + 1  # force a new actor
-                opts = self.options
-                self.failed(rank, f"no result for {silent:.0f} s (hung, or no node has "
-                            f"{opts.ray_num_cpus_per_worker} CPU and "
-                            f"{opts.ray_num_gpus_per_worker} GPU free); killed")  # fmt: skip
+        """Replace the actors of tasks older than ``worker_timeout_s`` without a result."""
+        limit, now = self.state.spec.a3c.worker_timeout_s, time.monotonic()
+        late = [ref for ref, rank in self.pending.items() if now - self.sent_at[rank] > limit]
+        if not late:
+            return
+        # A late result may be waiting, unread, while the learner was busy: not hung.
+        done, _ = self.ray.wait(late, num_returns=len(late), timeout=0, fetch_local=False)
+        for ref in [ref for ref in late if ref not in set(done)]:  # in rank order
+            rank = self.pending.pop(ref)
+            self.deaths[rank] = self.state.spec.a3c.max_restarts + 1  # force a new actor
+            opts = self.options
+            self.failed(rank, f"no result for {now - self.sent_at[rank]:.0f} s (hung, or no "
+                        f"node has {opts.ray_num_cpus_per_worker} CPU and "
+                        f"{opts.ray_num_gpus_per_worker} GPU free); killed")  # fmt: skip
 
     def failed(self, rank: int, why: str, detail: str = "", later: bool = False) -> None:
         """Count a failure of ``rank`` and resubmit its task: now, soon (``later``, while

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import csv
 import sys
+import time
 
 import pytest
 
@@ -239,3 +240,13 @@ def test_mjnav_train_and_the_scenario_runner_dispatch_to_ray(tmp_path, monkeypat
     train_phase(scenario, scenario.variants[0], 0, tmp_path / "run", Budget(), print, True)
     assert calls == ["ray", "ray"]
     assert counters(tmp_path / "run" / "default" / "seed_0")["step"] == 80
+
+
+def test_a_stuck_actor_is_noticed_while_the_others_deliver(tmp_path):
+    # 6 s: enough for worker 0 to start (the timeout counts an actor's start-up)
+    spec = tiny_spec(total_steps=40_000, worker_timeout_s=6.0)
+    one_fits = RayOptions(ray_num_cpus_per_worker=1.5)  # 2 CPUs: worker 1 never starts
+    start = time.monotonic()
+    with pytest.raises(TrainingError, match=r"worker 1 failed: no result for 6 s"):
+        train(spec, tmp_path, quiet=True, options=one_fits)
+    assert time.monotonic() - start < 60  # worker 0 alone would need minutes for the budget
