@@ -87,7 +87,7 @@ class MujocoBackend:
         plan = P.plan_moves(positions, moves, arrived, sees_wall, layout.shape, layout.goal)
         for i in range(world.n_robots):
             world.set_ghost(i, arrived[i] or plan.targets[i] == layout.goal)
-        outcomes, fault = self._drive(positions, plan)
+        outcomes, fault = self._drive(positions, plan, arrived)
         self._tiles = None
         if fault is not None:
             return list(positions), [0] * world.n_robots, self._extra(positions, outcomes, fault)
@@ -148,20 +148,26 @@ class MujocoBackend:
         view = self.nav.view
         return [segment_tiles(image, view) for image in self.last_images or []]
 
-    def _drive(self, positions: list[Cell], plan: P.MovePlan) -> tuple[list[str], str | None]:
+    def _drive(
+        self, positions: list[Cell], plan: P.MovePlan, arrived: list[bool]
+    ) -> tuple[list[str], str | None]:
         """Run the controllers until all robots settle; (outcomes, fault or None)."""
         world = self._world()
         n_rows, cs = world.layout.shape[0], self.config.cell_size
         outcomes = list(plan.outcomes)
         poses = world.poses()
-        active = [t is not None for t in plan.targets]
+        origins = [cell_center(p, n_rows, cs) for p in positions]
+        # A parked robot holds its place on the goal: it is a ghost to the other robots and
+        # would otherwise creep on its two wheels over many steps, and its camera with it.
+        active = [t is not None or arrived[i] for i, t in enumerate(plan.targets)]
         returning = [False] * world.n_robots
         for i, target in enumerate(plan.targets):
-            if target is None:
-                self._controllers[i].stop()
-            else:
+            if target is not None:
                 self._controllers[i].start(poses[i], cell_center(target, n_rows, cs))
-        origins = [cell_center(p, n_rows, cs) for p in positions]
+            elif arrived[i]:
+                self._controllers[i].start(poses[i], origins[i])
+            else:
+                self._controllers[i].stop()
         deadline = world.time + self.config.move_time_budget
         commands = [(0.0, 0.0)] * world.n_robots
         while True:

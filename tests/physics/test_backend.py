@@ -215,3 +215,30 @@ def test_robot_constants_match_the_asset():
     assert left.pos[1] - right.pos[1] == pytest.approx(K.WHEEL_BASE)
     margin = 0.5 * PhysicsConfig().cell_size - K.ROBOT_RADIUS
     assert margin > 0.1  # metres of clearance to each cell edge
+
+
+def test_a_robot_parked_on_the_goal_holds_its_place():
+    # robot_0 reaches the goal in one move, then robot_1 shuttles for many steps: the
+    # parked robot must not creep (its camera would then see the wrong tiles).
+    layout = Layout.from_text(
+        """
+        #########
+        #0G.....#
+        #.......#
+        #......1#
+        #########
+        """
+    )
+    env = mjnav.parallel_env("mujoco", layout=layout.to_text())
+    env.reset(seed=0)
+    _, _, _, _, info = env.step({"robot_0": 3, "robot_1": 2})
+    assert info["robot_0"]["reached_goal"]
+    x0, y0, _ = info["robot_0"]["pose"]
+    for k in range(16):
+        obs, _, _, _, info = env.step({"robot_0": 0, "robot_1": 3 if k % 2 else 2})
+        x, y, _ = info["robot_0"]["pose"]
+        assert math.hypot(x - x0, y - y0) < 0.02, (
+            f"parked robot moved by {math.hypot(x - x0, y - y0):.3f} m"
+        )
+        assert np.array_equal(obs["robot_0"]["tiles"], info["robot_0"]["tiles_true"])
+    env.close()
