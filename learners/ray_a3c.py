@@ -27,6 +27,7 @@ from __future__ import annotations
 import json
 import os
 import time
+import warnings
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -139,7 +140,9 @@ class RolloutWorker:
         torch.set_num_threads(num_threads)  # the CPUs Ray reserved for this actor
         self.spec, self.rank = spec, rank
         self.seed: int | None = None
-        self.restarted = ray.get_runtime_context().was_current_actor_reconstructed
+        with warnings.catch_warnings():  # Ray's property reads its own deprecated actor_id
+            warnings.simplefilter("ignore", DeprecationWarning)
+            self.restarted = bool(ray.get_runtime_context().was_current_actor_reconstructed)
 
     def compute_gradients(self, weights: dict[str, np.ndarray], seed: int) -> dict[str, Any]:
         """One rollout from ``weights``: clipped gradients (parameter order), steps, stats.
