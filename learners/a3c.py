@@ -25,11 +25,12 @@ from __future__ import annotations
 import copy
 import csv
 import json
-import queue as queue_mod
+import pickle
 import signal
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from multiprocessing import connection as mp_connection
 from pathlib import Path
 from typing import Any
 
@@ -178,9 +179,10 @@ class Supervisor:
     def __init__(self, state: RunState):
         self.state = state
         self.ctx = mp.get_context("spawn")
-        self.steps = self.ctx.Value("q", state.counters.step)
-        self.stop = self.ctx.Event()
-        self.queue = self.ctx.Queue()
+        # Written by the parent only, read by the workers: no locks a killed worker could hold.
+        self.steps = self.ctx.Value("q", state.counters.step, lock=False)
+        self.stop = self.ctx.Value("b", 0, lock=False)
+        self.conns: dict[int, Any] = {}
         self.procs: dict[int, Any] = {}
         self.last_seen: dict[int, float] = {}
         self.errors: dict[int, str] = {}
@@ -189,14 +191,32 @@ class Supervisor:
         c, spec = self.state.counters, self.state.spec
         entropy = [spec.a3c.seed, rank, c.generation, c.restarts]
         seed = int(np.random.SeedSequence(entropy).generate_state(1)[0])
+        reader, writer = self.ctx.Pipe(duplex=False)
         proc = self.ctx.Process(
             target=worker_main, name=f"a3c-worker-{rank}", daemon=True,
             args=(rank, seed, spec, self.state.models, self.state.optimizer, self.steps,
-                  self.stop, self.queue),
+                  self.stop, writer),
         )  # fmt: skip
         proc.start()
+        writer.close()  # the parent keeps the reading end only
+        if rank in self.conns:
+            self.conns[rank].close()
+        self.conns[rank] = reader
         self.procs[rank] = proc
         self.last_seen[rank] = time.monotonic()
+
+    def receive(self, timeout: float) -> list[tuple[str, int, Any]]:
+        """Reports waiting on any worker's pipe (none after ``timeout`` seconds)."""
+        by_conn = {conn: rank for rank, conn in self.conns.items()}
+        messages = []
+        for conn in mp_connection.wait(list(by_conn), timeout=timeout):
+            try:
+                messages.append(conn.recv())
+            except (EOFError, OSError, pickle.UnpicklingError):
+                # The worker is gone (perhaps mid-write); check() will notice and restart it.
+                conn.close()
+                self.conns.pop(by_conn[conn], None)
+        return messages
 
     def heard(self, rank: int) -> None:
         self.last_seen[rank] = time.monotonic()
@@ -234,7 +254,7 @@ class Supervisor:
         return any(p.is_alive() for p in self.procs.values())
 
     def shutdown(self) -> None:
-        self.stop.set()
+        self.stop.value = 1
         deadline = time.monotonic() + 10.0
         for proc in self.procs.values():
             proc.join(timeout=max(0.1, deadline - time.monotonic()))
@@ -283,31 +303,30 @@ def supervise(
     window: list[dict[str, float]] = []
     row: dict[str, Any] = {}
     while c.step < cfg.total_steps:
-        try:
-            kind, rank, payload = sup.queue.get(timeout=0.5)
-        except queue_mod.Empty:
-            sup.check()
-            if not sup.running() and sup.steps.value >= cfg.total_steps:
-                break  # budget spent; a report lost with a killed worker is not waited for
-            continue
-        sup.heard(rank)
-        if kind == "error":
-            sup.errors[rank] = payload
-            continue
-        c.updates, c.step = c.updates + 1, c.step + payload["steps"]
-        c.episodes += len(payload["episodes"])
-        c.wall_seconds = base_wall + time.monotonic() - start
-        bar.update(payload["steps"])
-        window = (window + payload["episodes"])[-100:]
-        log_update(writer, state, payload["losses"], window)
-        if on_update is not None:
-            on_update(sup)
-        if c.step >= next_eval:
-            next_eval = (c.step // cfg.eval_every + 1) * cfg.eval_every
-            row = record_evaluation(state, writer, bar)
-        if time.monotonic() - last_ckpt > cfg.checkpoint_every_s:
-            save(state)
-            last_ckpt = time.monotonic()
+        messages = sup.receive(timeout=0.5)
+        for kind, rank, payload in messages:
+            sup.heard(rank)
+            if kind == "error":
+                sup.errors[rank] = payload
+                continue
+            c.updates, c.step = c.updates + 1, c.step + payload["steps"]
+            sup.steps.value = c.step  # what the workers read to stop on budget
+            c.episodes += len(payload["episodes"])
+            c.wall_seconds = base_wall + time.monotonic() - start
+            bar.update(payload["steps"])
+            window = (window + payload["episodes"])[-100:]
+            log_update(writer, state, payload["losses"], window)
+            if on_update is not None:
+                on_update(sup)
+            if c.step >= next_eval:
+                next_eval = (c.step // cfg.eval_every + 1) * cfg.eval_every
+                row = record_evaluation(state, writer, bar)
+            if time.monotonic() - last_ckpt > cfg.checkpoint_every_s:
+                save(state)
+                last_ckpt = time.monotonic()
+        sup.check()
+        if not messages and not sup.running() and c.step >= cfg.total_steps:
+            break
     bar.close()
     if row.get("step") != c.step:
         row = record_evaluation(state, writer, None)

@@ -11,7 +11,8 @@ messages (``learners.acting.team_step`` relays each sender's straight-through bi
 the receivers, so a receiver's loss reaches the sender's message head). An episode end
 counts as terminal, truncation at ``max_steps`` included: with 1024 steps it is rare.
 
-Reports go to the parent through a queue: ``("update", rank, payload)`` after every
+Reports go to the parent through this worker's own pipe (one writer per pipe, so a
+worker killed mid-write can block no other): ``("update", rank, payload)`` after every
 update (steps taken, finished episodes, losses), ``("error", rank, traceback)`` when
 the worker fails, just before it exits with code 1.
 """
@@ -193,33 +194,35 @@ def rollout_gradients(
 
 def worker_main(
     rank: int, seed: int, spec: TrainSpec, shared: nn.ModuleList, optimizer: SharedAdam,
-    steps: Any, stop: Any, queue: Any,
+    steps: Any, stop: Any, conn: Any,
 ) -> None:  # fmt: skip
-    """Process entry point: train until ``stop`` is set or the step budget is spent."""
+    """Process entry point: train until ``stop`` is set or the step budget is spent.
+
+    ``steps`` (the decision steps the parent has counted) and ``stop`` are lock-free
+    shared values that only the parent writes; ``conn`` is this worker's end of a pipe.
+    """
     try:
-        run_worker(rank, seed, spec, shared, optimizer, steps, stop, queue)
+        run_worker(rank, seed, spec, shared, optimizer, steps, stop, conn)
     except Exception:
-        queue.put(("error", rank, traceback.format_exc()))
+        conn.send(("error", rank, traceback.format_exc()))
         raise SystemExit(1) from None
 
 
 def run_worker(
     rank: int, seed: int, spec: TrainSpec, shared: nn.ModuleList, optimizer: SharedAdam,
-    steps: Any, stop: Any, queue: Any,
+    steps: Any, stop: Any, conn: Any,
 ) -> None:  # fmt: skip
     torch.set_num_threads(1)
     env, local, state = start_worker(spec, seed)
     parent = mp.parent_process()
-    while not stop.is_set() and steps.value < spec.a3c.total_steps:
+    while not stop.value and steps.value < spec.a3c.total_steps:
         if parent is not None and not parent.is_alive():
             break  # the trainer was killed: do not train on as an orphan
         local.load_state_dict(shared.state_dict())
         rollout, losses = rollout_gradients(local, env, state, spec)
         losses["grad_norm"] = apply_gradients(local, optimizer, spec.a3c.max_grad_norm)
         taken = spec.a3c.t_max * env.num_envs
-        with steps.get_lock():
-            steps.value += taken
-        queue.put(
+        conn.send(
             ("update", rank, {"steps": taken, "episodes": rollout.episodes, "losses": losses})
         )
     if hasattr(env, "close"):  # MuJoCo envs close their renderers in this process
