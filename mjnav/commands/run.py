@@ -7,6 +7,7 @@ import shlex
 import sys
 from pathlib import Path
 
+from mjnav.commands import add_scenario_arguments
 from mjnav.errors import UserError
 
 NAME = "run"
@@ -17,22 +18,13 @@ HELP = (
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "scenario", help="scenario name (scenarios/NAME.toml) or path to a TOML file"
-    )
+    add_scenario_arguments(parser)
     parser.add_argument("--out", help="run directory (default: runs/SCENARIO)")
     parser.add_argument(
         "--total-steps", type=int, help="cap training steps of every run (reduced runs)"
     )
     parser.add_argument("--episodes", type=int, help="cap episodes of every evaluation")
     parser.add_argument("--seeds", type=int, help="use only the first N seeds")
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="TABLE.KEY=VALUE",
-        help="override a base-table value, e.g. --set env.size=9 (repeatable)",
-    )
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from mjnav.commands import add_scenario_arguments
 from mjnav.errors import UserError
 
 NAME = "train"
@@ -15,9 +16,7 @@ HELP = (
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "scenario", help="scenario name (scenarios/NAME.toml) or path to a TOML file"
-    )
+    add_scenario_arguments(parser)
     parser.add_argument("--variant", help="variant to train (default: the first)")
     parser.add_argument("--seed", type=int, help="training seed (default: the scenario's first)")
     parser.add_argument("--out", help="run directory (default: runs/SCENARIO/VARIANT/seed_SEED)")
@@ -46,13 +45,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--backend",
         choices=("grid", "mujoco"),
         help="env backend the workers train on (default: the scenario's, grid)",
-    )
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="TABLE.KEY=VALUE",
-        help="override a base-table value, e.g. --set env.size=9 (repeatable)",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
