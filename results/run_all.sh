@@ -23,7 +23,7 @@ mjnav run paper_fig5_comm $S --total-steps 40000 --episodes 200 && copy paper_fi
 # view, 1024 steps, MLP abstractor, 6-bit messages, lr 1e-4), for the time we had.
 mjnav train paper_fig2_abstraction --variant mlp --total-steps 60000 --quiet \
   --out runs/learning_target/mlp/seed_0
-mjnav eval --run runs/learning_target/mlp/seed_0 --density 0.25 --episodes 100 \
+mjnav eval --run runs/learning_target/mlp/seed_0 --density 0.25 --episodes 30 \
   --json runs/learning_target/mlp/seed_0/eval/density_0.25.json
 mjnav report runs/learning_target --title "Learning target: the paper's setting"
 copy learning_target learning_target
