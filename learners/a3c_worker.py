@@ -31,6 +31,7 @@ from torch import Tensor, nn
 from learners.a3c_config import TrainSpec
 from learners.acting import team_step
 from learners.env_batch import make_batch_env
+from learners.evaluate import spl
 from learners.policy import PolicyOutput, make_policies, sample_moves
 from learners.returns import actor_critic_loss, n_step_returns
 from learners.shared_adam import SharedAdam
@@ -67,13 +68,13 @@ def episode_stats(result: BatchStep, returns: np.ndarray) -> list[dict[str, floa
     """Per copy that finished this step: mean return per agent, success, timeout, length, SPL."""
     stats = []
     for b in result.done:
-        reached, shortest = result.reached_goal[b], result.shortest_path[b]
-        taken = np.maximum(result.path_length[b], shortest)
-        spl = np.where(reached, np.where(shortest == 0, 1.0, shortest / np.maximum(taken, 1)), 0.0)
+        reached = result.reached_goal[b]
+        spls = [spl(bool(r), int(s), int(p)) for r, s, p in
+                zip(reached, result.shortest_path[b], result.path_length[b], strict=True)]  # fmt: skip
         stats.append({
             "reward": float(returns[b].mean()), "team_success": float(reached.all()),
             "timeout": float(result.truncated[b]), "length": float(result.episode_steps[b]),
-            "spl": float(spl.mean()),
+            "spl": float(np.mean(spls)),
         })  # fmt: skip
     return stats
 
