@@ -45,7 +45,11 @@ def test_workers_exit_when_the_trainer_is_killed(tmp_path):
         while time.monotonic() < deadline and not workers:
             time.sleep(0.5)
             # the spawn start method adds a resource tracker; the worker is the busy child
-            workers = [p for p in children(proc.pid) if "spawn_main" in Path(f"/proc/{p}/cmdline").read_text()]
+            workers = [
+                p
+                for p in children(proc.pid)
+                if "spawn_main" in Path(f"/proc/{p}/cmdline").read_text()
+            ]
         assert workers, "the worker never started"
         time.sleep(3)  # let it train
         proc.send_signal(signal.SIGKILL)
