@@ -302,14 +302,18 @@ def supervise(
     next_eval = (c.step // cfg.eval_every + 1) * cfg.eval_every
     window: list[dict[str, float]] = []
     row: dict[str, Any] = {}
+    deadline = None if cfg.minutes is None else cfg.minutes * 60.0
     while c.step < cfg.total_steps:
+        if deadline is not None and base_wall + time.monotonic() - start >= deadline:
+            sup.stop.value = 1  # the wall-clock budget is spent: workers finish their update
+            break
         messages = sup.receive(timeout=0.5)
         for kind, rank, payload in messages:
             sup.heard(rank)
             if kind == "error":
                 sup.errors[rank] = payload
                 continue
-            c.updates, c.step = c.updates + 1, c.step + payload["steps"]
+            c.updates, c.step = c.updates + payload.get("updates", 1), c.step + payload["steps"]
             sup.steps.value = c.step  # what the workers read to stop on budget
             c.episodes += len(payload["episodes"])
             c.wall_seconds = base_wall + time.monotonic() - start
@@ -328,6 +332,7 @@ def supervise(
         if not messages and not sup.running() and c.step >= cfg.total_steps:
             break
     bar.close()
+    c.wall_seconds = base_wall + time.monotonic() - start
     if row.get("step") != c.step:
         row = record_evaluation(state, writer, None)
     save(state)

@@ -18,6 +18,7 @@ from mjnav.config import NavConfig, as_dict, from_dict
 
 #: PolicyConfig fields that are read off the env, never set on their own.
 ENV_DERIVED = ("view", "n_agents", "comm_bits", "observe_position")
+ALGORITHMS = ("a3c", "ppo")
 
 
 @dataclass(frozen=True)
@@ -26,16 +27,35 @@ class A3CConfig:
 
     seed: int = 0
     """Seed of the global models' initialisation and of every worker's streams."""
+    algorithm: str = "a3c"
+    """Update rule of the workers: ``a3c`` (one gradient per rollout, the paper's) or
+    ``ppo`` (clipped updates, ``epochs`` passes over each rollout; ``learners.ppo``)."""
+    epochs: int = 4
+    """PPO: passes over each rollout."""
+    minibatches: int = 1
+    """PPO: groups of env copies per pass (each one update)."""
+    clip: float = 0.2
+    """PPO: clip range of the probability ratio."""
     workers: int = 2
     """Worker processes (one torch thread each)."""
-    envs_per_worker: int = 4
-    """Env copies each worker steps together (the batch backend)."""
+    envs_per_worker: int = 32
+    """Env copies each worker steps together (the batch backend), one batched forward per
+    agent and step: 32 copies trained the paper's MLP policy 1.6× faster per core than 4."""
     total_steps: int = 2_000_000
     """Decision steps to train for, summed over all env copies (agent-steps = × n_agents)."""
     t_max: int = 20
     """Steps of each n-step rollout before an update."""
     gamma: float = 0.99
     """Discount factor."""
+    gae_lambda: float = 0.95
+    """λ of the generalised advantage estimates (1.0 gives the paper's n-step returns)."""
+    normalize_advantages: bool = True
+    """Normalise each actor's advantages to zero mean, unit std over the rollout."""
+    team_reward: bool = True
+    """Train every agent on the team's summed reward (the paper's objective); False gives
+    each agent its own reward."""
+    minutes: float | None = None
+    """Wall-clock budget in minutes (None: only ``total_steps`` ends the run)."""
     lr: float = 1e-4
     """Adam learning rate (the paper's)."""
     betas: tuple[float, float] = (0.9, 0.999)
@@ -69,13 +89,29 @@ class A3CConfig:
 
     def __post_init__(self) -> None:
         positive = ("workers", "envs_per_worker", "total_steps", "t_max", "eval_every",
-                    "eval_episodes")  # fmt: skip
+                    "eval_episodes", "epochs", "minibatches")  # fmt: skip
         for name in positive:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name}={value!r} is invalid: expected a positive integer")
-        if not 0.0 <= self.gamma <= 1.0:
-            raise ValueError(f"gamma={self.gamma!r} is invalid: expected a value in [0, 1]")
+        for name in ("gamma", "gae_lambda"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(
+                    f"{name}={getattr(self, name)!r} is invalid: expected a value in [0, 1]"
+                )
+        if self.algorithm not in ALGORITHMS:
+            raise ValueError(
+                f"algorithm={self.algorithm!r} is invalid: expected one of {ALGORITHMS}"
+            )
+        if self.algorithm == "ppo" and self.minibatches > self.envs_per_worker:
+            raise ValueError(
+                f"minibatches={self.minibatches} is invalid: expected at most envs_per_worker="
+                f"{self.envs_per_worker} (a minibatch is a group of env copies)"
+            )
+        if not 0 < self.clip < 1:
+            raise ValueError(f"clip={self.clip!r} is invalid: expected a value in (0, 1)")
+        if self.minutes is not None and not self.minutes > 0:
+            raise ValueError(f"minutes={self.minutes!r} is invalid: expected > 0 or None")
         for name in ("lr", "eps", "max_grad_norm", "checkpoint_every_s", "worker_timeout_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}={getattr(self, name)!r} is invalid: expected > 0")

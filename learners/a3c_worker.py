@@ -8,8 +8,17 @@ in Mnih et al. 2016).
 
 All agents are updated from one backward pass: their losses are coupled through the
 messages (``learners.acting.team_step`` relays each sender's straight-through bits to
-the receivers, so a receiver's loss reaches the sender's message head). An episode end
-counts as terminal, truncation at ``max_steps`` included: with 1024 steps it is rare.
+the receivers, so a receiver's loss reaches the sender's message head).
+
+The loss (``rollout_loss``): GAE(λ) advantages, normalised over the rollout, of the
+team return (the sum of every agent's reward, the paper's objective; ``team_reward``
+off gives each agent its own). Termination (everyone arrived) cuts the bootstrap;
+truncation at ``max_steps`` does not: the target bootstraps from the value of the
+final observation, which ``collect`` evaluates for the truncated copies (random play
+truncates 39% of the paper setting's episodes, so treating it as terminal taught the
+critic that time runs out). An agent that has arrived waits on the goal and its moves
+are ignored, so its move policy terms are masked out; its critics and its message
+policy keep learning.
 
 Reports go to the parent through this worker's own pipe (one writer per pipe, so a
 worker killed mid-write can block no other): ``("update", rank, payload)`` after every
@@ -21,6 +30,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -33,7 +43,7 @@ from learners.acting import team_step
 from learners.env_batch import make_batch_env
 from learners.evaluate import spl
 from learners.policy import PolicyOutput, make_policies, sample_moves
-from learners.returns import actor_critic_loss, n_step_returns
+from learners.returns import actor_critic_loss, gae, normalize
 from learners.shared_adam import SharedAdam
 from mjnav.batch import BatchGridWorld, BatchObs, BatchStep
 
@@ -45,8 +55,20 @@ class Rollout:
     outputs: list[list[PolicyOutput]] = field(default_factory=list)
     moves: list[Tensor] = field(default_factory=list)
     rewards: list[np.ndarray] = field(default_factory=list)
-    dones: list[np.ndarray] = field(default_factory=list)
+    terminated: list[np.ndarray] = field(default_factory=list)
+    truncated: list[np.ndarray] = field(default_factory=list)
+    active: list[np.ndarray] = field(default_factory=list)
+    """bool (B, N) per step: the agent had not arrived yet, so its move mattered."""
+    final_values: list[Tensor] = field(default_factory=list)
+    """(B, N, 2) per step: move and message values of the final observation of copies
+    truncated at that step (zeros elsewhere)."""
     episodes: list[dict[str, float]] = field(default_factory=list)
+    observations: list[BatchObs] = field(default_factory=list)
+    """What the team saw at each step (PPO replays the rollout from them)."""
+    start_hidden: list[Tensor | None] = field(default_factory=list)
+    """Each agent's recurrent state when the rollout began."""
+    start_sent: list[Tensor] | None = None
+    """Each agent's bits sent on the step before the rollout (None on the first)."""
 
 
 @dataclass
@@ -57,6 +79,8 @@ class WorkerState:
     hidden: list[Tensor | None]
     returns: np.ndarray
     sent: list[Tensor] | None = None
+    arrived: np.ndarray | None = None
+    """bool (B, N) agents waiting on the goal in the current episodes."""
 
     def detach(self) -> None:
         """Cut the graph at the rollout boundary (truncated backpropagation)."""
@@ -79,13 +103,43 @@ def episode_stats(result: BatchStep, returns: np.ndarray) -> list[dict[str, floa
     return stats
 
 
+def values_of(outputs: list[PolicyOutput]) -> Tensor:
+    """(B, N, 2): every agent's move and message values (the move value twice without one)."""
+    return torch.stack([torch.stack([o.move_value, o.move_value if o.message_value is None
+                                     else o.message_value], -1) for o in outputs], 1)  # fmt: skip
+
+
+@torch.no_grad()
+def truncation_values(
+    policies: nn.ModuleList, result: BatchStep, outputs: list[PolicyOutput], size: tuple[int, int]
+) -> Tensor:
+    """(B, N, 2) values of the final observations of the copies truncated by this step."""
+    batch = result.rewards.shape[0]
+    values = torch.zeros(batch, len(policies), 2)
+    if result.final_obs is None or not result.truncated.any():
+        return values
+    order = np.flatnonzero(result.truncated[result.done])  # rows of final_obs
+    copies = result.done[order]
+    final = result.final_obs.take(order)
+    index = torch.from_numpy(copies)
+    hidden = [None if o.hidden is None else o.hidden[index] for o in outputs]
+    sent = None if outputs[0].message_bits is None else [o.message_bits[index] for o in outputs]
+    last = team_step(policies, final, hidden, sent, size, arrived=result.reached_goal[copies])
+    values[index] = values_of(last)
+    return values
+
+
 def collect(
     policies: nn.ModuleList, env: BatchGridWorld, state: WorkerState, t_max: int
 ) -> Rollout:
     """Run ``t_max`` steps with gradients kept; finished copies reset themselves."""
-    rollout = Rollout()
+    rollout = Rollout(start_hidden=list(state.hidden), start_sent=state.sent)
+    if state.arrived is None:
+        state.arrived = np.zeros((env.num_envs, env.config.n_agents), bool)
     for _ in range(t_max):
-        outputs = team_step(policies, state.obs, state.hidden, state.sent, env.config.size)
+        rollout.observations.append(state.obs)
+        outputs = team_step(policies, state.obs, state.hidden, state.sent, env.config.size,
+                            arrived=state.arrived)  # fmt: skip
         moves = torch.stack([sample_moves(o.move_logits) for o in outputs], dim=1)  # (B, N)
         bits = None
         if outputs[0].message_bits is not None:
@@ -96,6 +150,9 @@ def collect(
         state.returns += result.rewards
         rollout.episodes += episode_stats(result, state.returns)
         state.returns[done] = 0.0
+        rollout.active.append(~state.arrived)
+        rollout.final_values.append(truncation_values(policies, result, outputs, env.config.size))
+        state.arrived = result.reached_goal & ~done[:, None]
         alive = torch.from_numpy(~done).float()[:, None]  # new episodes start from zeros
         state.hidden = [None if o.hidden is None else o.hidden * alive for o in outputs]
         if bits is not None:
@@ -104,7 +161,8 @@ def collect(
         rollout.outputs.append(outputs)
         rollout.moves.append(moves)
         rollout.rewards.append(result.rewards)
-        rollout.dones.append(done)
+        rollout.terminated.append(result.terminated)
+        rollout.truncated.append(result.truncated)
     return rollout
 
 
@@ -113,37 +171,68 @@ def stack(steps: list[PolicyOutput], name: str) -> Tensor:
     return torch.stack([getattr(o, name) for o in steps])
 
 
+def rollout_advantages(
+    rollout: Rollout, values: Tensor, bootstrap: Tensor, spec: TrainSpec
+) -> Tensor:
+    """GAE (T, B, N, 2) of every agent's two critics; values (T, B, N, 2), bootstrap (B, N, 2)."""
+    cfg = spec.a3c
+    rewards = torch.from_numpy(np.stack(rollout.rewards)).float()  # (T, B, N)
+    if cfg.team_reward:
+        rewards = rewards.sum(-1, keepdim=True).expand_as(rewards)
+    terminated = torch.from_numpy(np.stack(rollout.terminated)).float()  # (T, B)
+    truncated = torch.from_numpy(np.stack(rollout.truncated)).float()
+    values = values.detach()
+    following = torch.cat([values[1:], bootstrap[None]])  # V(s_{t+1}) in the same copy
+    finals = torch.stack(rollout.final_values)
+    next_values = torch.where(truncated[..., None, None] > 0, finals, following)
+    t, b, n, k = values.shape
+    flat = lambda x: x.movedim(0, -1).reshape(-1, t).T  # (T, B·N·2)  # noqa: E731
+    expand = lambda x: x[:, :, None, None].expand(t, b, n, k)  # noqa: E731
+    out = gae(
+        flat(rewards[..., None].expand(t, b, n, k)), flat(values), flat(next_values),
+        flat(expand(terminated)), flat(expand((terminated + truncated).clamp_max(1.0))),
+        cfg.gamma, cfg.gae_lambda,
+    )  # fmt: skip
+    return out.T.reshape(b, n, k, t).movedim(-1, 0)
+
+
 def rollout_loss(
     policies: nn.ModuleList, rollout: Rollout, state: WorkerState, spec: TrainSpec
 ) -> tuple[Tensor, dict[str, float]]:
     """Σ over agents of both actor-critic losses and the weighted abstraction loss."""
     cfg = spec.a3c
     with torch.no_grad():
-        last = team_step(policies, state.obs, state.hidden, state.sent, spec.env.size)
-    dones = torch.from_numpy(np.stack(rollout.dones)).float()  # (T, B)
-    rewards = torch.from_numpy(np.stack(rollout.rewards)).float()  # (T, B, N)
+        last = team_step(policies, state.obs, state.hidden, state.sent, spec.env.size,
+                         arrived=state.arrived)  # fmt: skip
+    values = torch.stack([values_of(outputs) for outputs in rollout.outputs])  # (T, B, N, 2)
+    adv = rollout_advantages(rollout, values, values_of(last), spec)
+    returns = adv + values.detach()
+    active = torch.from_numpy(np.stack(rollout.active))  # (T, B, N)
     total = torch.zeros(())
     info: dict[str, float] = {}
     for i in range(len(policies)):
         steps = [outputs[i] for outputs in rollout.outputs]
-        returns = n_step_returns(rewards[..., i], dones, last[i].move_value, cfg.gamma)
+        weights = adv[..., i, 0]
+        if cfg.normalize_advantages:
+            weights = normalize(weights, active[..., i])
         actions = torch.stack([m[:, i] for m in rollout.moves])
         move = actor_critic_loss(
-            stack(steps, "move_logits"), actions, stack(steps, "move_value"), returns
-        )
+            stack(steps, "move_logits"), actions, values[..., i, 0], returns[..., i, 0],
+            weights, active[..., i],
+        )  # fmt: skip
         abstraction = stack(steps, "abstraction_loss").mean()
         loss = move.total(cfg.value_coef, cfg.entropy_coef) + cfg.abstraction_coef * abstraction
         info |= {f"agent{i}_policy": move.policy.item(), f"agent{i}_value": move.value.item(),
                  f"agent{i}_entropy": move.entropy.item(),
                  f"agent{i}_abstraction": abstraction.item()}  # fmt: skip
-        if last[i].message_value is not None:
-            returns = n_step_returns(rewards[..., i], dones, last[i].message_value, cfg.gamma)
+        if steps[0].message_value is not None:
+            weights = adv[..., i, 1]
+            if cfg.normalize_advantages:
+                weights = normalize(weights)
             message = actor_critic_loss(
-                stack(steps, "message_logits"),
-                stack(steps, "message_symbol"),
-                stack(steps, "message_value"),
-                returns,
-            )
+                stack(steps, "message_logits"), stack(steps, "message_symbol"),
+                values[..., i, 1], returns[..., i, 1], weights,
+            )  # fmt: skip
             loss = loss + message.total(cfg.value_coef, cfg.message_entropy_coef)
             info[f"agent{i}_message_entropy"] = message.entropy.item()
         total = total + loss
@@ -179,6 +268,25 @@ def start_worker(spec: TrainSpec, seed: int) -> tuple[BatchGridWorld, nn.ModuleL
         np.zeros((n, spec.env.n_agents)),
     )
     return env, local, state
+
+
+def train_on_rollout(
+    local: nn.ModuleList, env: BatchGridWorld, state: WorkerState, spec: TrainSpec,
+    step: Callable[[], float],
+) -> tuple[Rollout, dict[str, float], int]:  # fmt: skip
+    """One rollout and its update(s) by ``spec.a3c.algorithm``; returns the update count.
+
+    ``step()`` applies ``local``'s gradients and returns their norm (A3C: once, PPO:
+    after every minibatch).
+    """
+    if spec.a3c.algorithm == "ppo":
+        from learners.ppo import ppo_rollout
+
+        rollout, losses = ppo_rollout(local, env, state, spec, step)
+        return rollout, losses, spec.a3c.epochs * spec.a3c.minibatches
+    rollout, losses = rollout_gradients(local, env, state, spec)
+    losses["grad_norm"] = step()
+    return rollout, losses, 1
 
 
 def rollout_gradients(
@@ -220,11 +328,16 @@ def run_worker(
         if parent is not None and not parent.is_alive():
             break  # the trainer was killed: do not train on as an orphan
         local.load_state_dict(shared.state_dict())
-        rollout, losses = rollout_gradients(local, env, state, spec)
-        losses["grad_norm"] = apply_gradients(local, optimizer, spec.a3c.max_grad_norm)
+
+        def step() -> float:
+            norm = apply_gradients(local, optimizer, spec.a3c.max_grad_norm)
+            local.load_state_dict(shared.state_dict())
+            return norm
+
+        rollout, losses, updates = train_on_rollout(local, env, state, spec, step)
         taken = spec.a3c.t_max * env.num_envs
-        conn.send(
-            ("update", rank, {"steps": taken, "episodes": rollout.episodes, "losses": losses})
-        )
+        payload = {"steps": taken, "updates": updates, "episodes": rollout.episodes,
+                   "losses": losses}  # fmt: skip
+        conn.send(("update", rank, payload))
     if hasattr(env, "close"):  # MuJoCo envs close their renderers in this process
         env.close()

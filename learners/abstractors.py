@@ -18,14 +18,18 @@ aggregation as well as the abstraction loss does.
 Abstractors (``make_abstractor``):
 
 - ``none``: Z = H, A' = A, every node in the readout, no loss.
-- ``mlp``: an MLP scores each edge (r, i, j) of A from [h_i, h_j, h_self, e_r]; a hard
-  straight-through Gumbel-softmax over (keep, drop) samples the mask; edges touching the
-  agent's own node (the centre, index N // 2) are always kept; nodes left with no edge
-  leave the readout. Loss: Σ_r ‖A'_r‖_F (the paper's Sec. IV-A), averaged over the batch.
+- ``mlp``: an MLP scores each edge (r, i, j) of A from [h_i, h_j, h_self] (one output
+  unit per relation r); a hard straight-through Gumbel-softmax over (keep, drop) samples
+  the mask; edges touching the agent's own node (the centre, index N // 2) are always
+  kept, but a node whose scored edges are all dropped is removed with all its edges,
+  from message passing and from the readout. Loss: Σ_r ‖A'_r‖_F (the paper's Sec. IV-A),
+  averaged over the batch.
 - ``rgae``: a relational graph autoencoder: a 2-layer R-GCN encodes H to small latents
   Z; a decoder scores every relation's adjacency bilinearly, ``z_iᵀ D_r z_j``, and
-  predicts each node's tile class from z_i. Loss: mean BCE of the adjacency plus cross
-  entropy of the classes. The policy reads Z on the unchanged graph.
+  predicts each node's tile class from z_i. The adjacency target is the relational graph
+  of the view's objects (non-floor tiles), which changes with the observation. Loss:
+  mean BCE of that adjacency plus cross entropy of the classes. The policy reads Z on
+  the unchanged graph.
 
 Randomness: only ``mlp`` samples, from the ``generator`` its forward takes (torch's
 seeded global RNG when None). In eval mode (``.eval()``) it keeps the edges whose keep
@@ -91,48 +95,95 @@ def self_edges(num_relations: int, num_nodes: int, device: torch.device) -> Tens
     return touches.expand(num_relations, -1, -1)
 
 
+@dataclass(frozen=True)
+class EdgeIndex:
+    """Flat indices of a view adjacency's edges into its relation-last (N, N, R) layout."""
+
+    scored: Tensor
+    """int64 (E,) edges the MLP decides on (neither end is the agent's node)."""
+    source: Tensor
+    """int64 (E,) node i of each scored edge (the aggregating node)."""
+    target: Tensor
+    """int64 (E,) node j of each scored edge."""
+    scored_relation: Tensor
+    """int64 (E,) relation of each scored edge."""
+    forced: Tensor
+    """int64 (F,) edges touching the agent's node (always kept)."""
+    forced_other: Tensor
+    """int64 (F,) the end of each forced edge that is not the agent."""
+    forced_relation: Tensor
+    """int64 (F,) relation of each forced edge."""
+
+
+_EDGE_CACHE: dict[tuple[int, tuple[int, ...], int], tuple[Tensor, EdgeIndex]] = {}
+
+
+def edge_index(adjacency: Tensor) -> EdgeIndex:
+    """The ``EdgeIndex`` of an (R, N, N) adjacency, computed once per adjacency tensor."""
+    key = (adjacency.data_ptr(), tuple(adjacency.shape), adjacency._version)
+    hit = _EDGE_CACHE.get(key)
+    if hit is not None and hit[0] is adjacency:
+        return hit[1]
+    r, i, j = adjacency.nonzero(as_tuple=True)
+    n, relations = adjacency.shape[-1], adjacency.shape[0]
+    flat = (i * n + j) * relations + r
+    touches = (i == n // 2) | (j == n // 2)
+    other = torch.where(i == n // 2, j, i)
+    edges = EdgeIndex(flat[~touches], i[~touches], j[~touches], r[~touches], flat[touches],
+                      other[touches], r[touches])  # fmt: skip
+    if len(_EDGE_CACHE) > 64:
+        _EDGE_CACHE.clear()
+    _EDGE_CACHE[key] = (adjacency, edges)
+    return edges
+
+
 class MLPAbstractor(nn.Module):
     """Keeps or drops every relational edge by a learnt score (see the module docstring).
 
+    The scoring MLP reads [h_i, h_j, h_self] through one hidden layer shared by all
+    relations, and its output layer has one unit per relation (the relation's one-hot
+    entering at the last layer): scores for all (i, j, r) come out dense, (batch, N, N,
+    R), from broadcast sums, without gathering the ~5,300 edges of an ``all14`` view one by
+    one. The gathered form cost 3 ms per view at batch 32 and was 70% of a training step;
+    the dense one is a few broadcast adds and one (batch·N², hidden) × (hidden, R) matmul.
+
+    Node removal: the edges touching the agent's own node are always kept (the paper:
+    "so that the agent can determine his next step"), but they do not keep a node alive
+    on their own, or with ``all14``/``remote4`` (where the agent relates to every tile) no
+    node could ever be removed. A node stays when one of its scored edges survives; the
+    others lose every edge, the agent's included, and leave message passing and the
+    readout (``node_mask``).
+
     Args:
         channels: size of the R-GCN node states it scores from (and passes on).
-        num_relations: R; each relation has a learnt embedding.
-        hidden: width of the scoring MLP's hidden layer.
-        relation_dim: size of the relation embedding e_r.
+        num_relations: R; the output layer has one unit per relation.
+        hidden: width of the scoring MLP's hidden layer (8: its (batch, N, N, hidden)
+            activations are the abstractor's largest tensor; 16 cost 1.3× the step).
         tau: Gumbel-softmax temperature of the backward relaxation.
     """
 
-    def __init__(
-        self,
-        channels: int,
-        num_relations: int,
-        hidden: int = 16,
-        relation_dim: int = 8,
-        tau: float = 1.0,
-    ):
+    def __init__(self, channels: int, num_relations: int, hidden: int = 8, tau: float = 1.0):
         super().__init__()
         if not tau > 0:
             raise ValueError(f"tau={tau!r} is invalid: expected a positive temperature")
         self.out_channels = channels
+        self.num_relations = num_relations
         self.tau = tau
-        self.relation_embedding = nn.Embedding(num_relations, relation_dim)
-        # First layer of the MLP on [h_i, h_j, h_self, e_r], split by input so it is
-        # computed per node and per relation, then broadcast over the edges.
+        # First layer of the MLP on [h_i, h_j, h_self], split by input so it is computed
+        # per node, then broadcast over the node pairs.
         self.target = nn.Linear(channels, hidden)
         self.source = nn.Linear(channels, hidden, bias=False)
         self.own = nn.Linear(channels, hidden, bias=False)
-        self.relation = nn.Linear(relation_dim, hidden, bias=False)
-        self.out = nn.Linear(hidden, 1)
+        self.out = nn.Linear(hidden, num_relations)
 
-    def edge_scores(self, h: Tensor, r: Tensor, i: Tensor, j: Tensor) -> Tensor:
-        """Keep logit of the edges (r[e], i[e], j[e]) for every graph: (batch, E)."""
+    def edge_scores(self, h: Tensor) -> Tensor:
+        """Keep logits of every (i, j, r) for every graph, relation-last: (batch, N, N, R)."""
         own = self.own(h[:, h.shape[1] // 2])[:, None]  # (batch, 1, hidden)
-        relation = self.relation(self.relation_embedding(r))  # (E, hidden)
-        pre = self.target(h)[:, i] + self.source(h)[:, j] + own + relation
-        return self.out(torch.relu(pre)).squeeze(-1)
+        pre = (self.target(h) + own)[:, :, None] + self.source(h)[:, None, :]  # (b, N, N, hid)
+        return self.out(torch.relu(pre))
 
     def keep_mask(self, scores: Tensor, generator: torch.Generator | None) -> Tensor:
-        """Hard 0/1 keep decisions with straight-through gradients (batch, E)."""
+        """Hard 0/1 keep decisions with straight-through gradients, shaped like ``scores``."""
         if not self.training:
             return (scores > 0).to(scores.dtype)
         return binary_gumbel_st(scores, self.tau, generator)  # Gumbel-softmax on (keep, drop)
@@ -145,21 +196,34 @@ class MLPAbstractor(nn.Module):
         generator: torch.Generator | None = None,
     ) -> AbstractedGraph:
         batch, n = h.shape[0], h.shape[1]
-        # Only existing edges are scored: the union over the batch (one pattern for views).
-        pattern = adjacency if adjacency.dim() == 3 else adjacency.amax(0)
-        r, i, j = pattern.nonzero(as_tuple=True)
-        keep = self.keep_mask(self.edge_scores(h, r, i, j), generator)
-        forced = self_edges(pattern.shape[0], n, h.device)[r, i, j]
-        keep = torch.where(forced, torch.ones_like(keep), keep)
-        flat = (r * n + i) * n + j
-        mask = h.new_zeros(batch, pattern.numel()).index_copy(1, flat, keep)
-        kept = adjacency * mask.view(batch, *pattern.shape)
-        touched = kept.sum(dim=(1, 3)) + kept.sum(dim=(1, 2))  # in- and out-degree
-        node_mask = (touched > 0).to(h.dtype)
-        return AbstractedGraph(h, kept, node_mask, frobenius_loss(kept))
+        if adjacency.dim() != 3 or adjacency.shape[0] != self.num_relations:
+            raise ValueError(
+                f"expected one view adjacency ({self.num_relations}, N, N) shared by the batch, "
+                f"got {tuple(adjacency.shape)}"
+            )
+        edges = edge_index(adjacency)
+        # Only the scored edges (not touching the agent) are sampled: ~16% of (R, N, N).
+        scores = self.edge_scores(h).flatten(1)[:, edges.scored]  # (batch, E)
+        keep = self.keep_mask(scores, generator)
+        degree = h.new_zeros(batch, n)
+        degree.index_add_(1, edges.source, keep.detach()).index_add_(1, edges.target, keep.detach())
+        alive = degree > 0
+        alive[:, n // 2] = True  # the agent's own node is never removed
+        node_mask = alive.to(h.dtype)
+        keep = keep * node_mask[:, edges.source] * node_mask[:, edges.target]
+        forced = node_mask[:, edges.forced_other]  # an agent edge lives while its other end does
+        dense = h.new_zeros(batch, n * n * self.num_relations)
+        dense.index_copy_(1, edges.scored, keep).index_copy_(1, edges.forced, forced)
+        kept = dense.view(batch, n, n, self.num_relations).movedim(-1, 1)  # (batch, R, N, N)
+        # Σ_r ‖A'_r‖_F from the edges alone (the dense tensor is 6× larger).
+        squares = h.new_zeros(batch, self.num_relations)
+        squares.index_add_(1, edges.scored_relation, keep.square())
+        squares.index_add_(1, edges.forced_relation, forced.square())
+        loss = (squares + 1e-12).sqrt().sum(-1).mean()
+        return AbstractedGraph(h, kept, node_mask, loss)
 
     def extra_repr(self) -> str:
-        return f"channels={self.out_channels}, tau={self.tau}"
+        return f"channels={self.out_channels}, num_relations={self.num_relations}, tau={self.tau}"
 
 
 class RGAEAbstractor(nn.Module):
@@ -168,7 +232,8 @@ class RGAEAbstractor(nn.Module):
     Args:
         channels: size of the R-GCN node states it encodes.
         num_relations: R, one bilinear decoder matrix each.
-        latent: size of the node latents the policy reads.
+        latent: size of the node latents the policy reads (the policy passes half of the
+            R-GCN width: a compressed code, read by the same readout as the others).
         num_classes: tile classes, the first ``num_classes`` node features (one-hot).
         num_bases: bases of the encoder's R-GCN layers.
     """
@@ -197,10 +262,20 @@ class RGAEAbstractor(nn.Module):
         adjacency = (z.unsqueeze(1) @ self.relation_decoder) @ z.unsqueeze(1).transpose(-1, -2)
         return adjacency, self.class_decoder(z)
 
+    def object_adjacency(self, adjacency: Tensor, features: Tensor) -> Tensor:
+        """The target graph: relations between the objects of the view (batch, R, N, N).
+
+        ``A_r[i, j]`` kept where both tiles are objects (not floor). The view's full
+        adjacency is the same for every observation, so reconstructing it carries no
+        information; the objects' relational graph changes with what the agent sees.
+        """
+        objects = 1.0 - features[..., 0]  # one-hot class 0 is FLOOR
+        return adjacency * objects[:, None, :, None] * objects[:, None, None, :]
+
     def reconstruction_loss(self, z: Tensor, adjacency: Tensor, features: Tensor) -> Tensor:
-        """BCE of every off-diagonal adjacency entry plus cross entropy of the node classes."""
+        """BCE of the objects' relational graph (off-diagonal) plus CE of the node classes."""
         adjacency_logits, class_logits = self.decode(z)
-        target = adjacency.expand_as(adjacency_logits)
+        target = self.object_adjacency(adjacency, features).expand_as(adjacency_logits)
         off_diagonal = ~torch.eye(z.shape[1], dtype=torch.bool, device=z.device)
         bce = F.binary_cross_entropy_with_logits(
             adjacency_logits[..., off_diagonal], target[..., off_diagonal]

@@ -28,6 +28,7 @@ def team_step(
     sent_bits: Sequence[Tensor] | None,
     size: tuple[int, int],
     generator: torch.Generator | None = None,
+    arrived: np.ndarray | None = None,
 ) -> list[PolicyOutput]:
     """Every agent's ``PolicyOutput`` for a batch of copies.
 
@@ -39,6 +40,7 @@ def team_step(
             that started a new episode; None on the first step (then ``obs.messages``,
             all zeros, is read as is).
         size: maze (H, W), to scale positions.
+        arrived: bool (B, N) agents already waiting on the goal; None: nobody has.
     """
     relayed: list[Tensor | None] = [None] * len(policies)
     if obs.messages is not None and sent_bits is not None:
@@ -51,6 +53,8 @@ def team_step(
             agent_obs["messages"] = obs.messages[:, i]
         if obs.position is not None:
             agent_obs["position"] = obs.position[:, i]
+        if arrived is not None:
+            agent_obs["arrived"] = arrived[:, i]
         batch = observation_tensors(agent_obs, size)
         outputs.append(policy(batch, hidden[i], messages=relayed[i], generator=generator))
     return outputs
@@ -107,7 +111,11 @@ class PolicyAgent:
         self, observations: dict[str, dict[str, np.ndarray]], infos: dict[str, dict[str, Any]]
     ) -> dict[str, Any]:
         obs = stack_observations(observations, self.agents)
-        outputs = team_step(self.policies, obs, self.hidden, self.sent, self.size, self.generator)
+        arrived = np.array(
+            [[bool(infos.get(a, {}).get("reached_goal", False)) for a in self.agents]]
+        )
+        outputs = team_step(self.policies, obs, self.hidden, self.sent, self.size, self.generator,
+                            arrived)  # fmt: skip
         self.hidden = [out.hidden for out in outputs]
         actions: dict[str, Any] = {}
         for agent, out in zip(self.agents, outputs, strict=True):

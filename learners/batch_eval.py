@@ -38,11 +38,12 @@ def play_chunk(
     n = config.n_agents
     hidden = [p.initial_state(len(seeds)) for p in policies]
     sent = None
+    arrived = np.zeros((len(seeds), n), bool)
     returns = np.zeros((len(seeds), n))
     collisions = np.zeros(len(seeds))
     rows: list[dict[str, float] | None] = [None] * len(seeds)
     while any(r is None for r in rows):
-        outputs = team_step(policies, obs, hidden, sent, config.size, generator)
+        outputs = team_step(policies, obs, hidden, sent, config.size, generator, arrived)
         if greedy:
             moves = torch.stack([o.move_logits.argmax(-1) for o in outputs], 1)
         else:
@@ -56,7 +57,9 @@ def play_chunk(
         for b in step.done:
             if rows[b] is None:
                 rows[b] = _episode_row(step, int(b), returns[b], collisions[b])
-        alive = torch.from_numpy(~(step.terminated | step.truncated)).float()[:, None]
+        ended = step.terminated | step.truncated
+        arrived = step.reached_goal & ~ended[:, None]
+        alive = torch.from_numpy(~ended).float()[:, None]
         hidden = [None if o.hidden is None else o.hidden * alive for o in outputs]
         sent = None if bits is None else [o.message_bits * alive for o in outputs]
         returns[step.done] = 0.0

@@ -2,7 +2,8 @@
 
 One agent's observation is ``{"tiles": int8 (view, view), "messages": uint8 (N-1, bits),
 "position": int16 (2,)}`` (the last two only when the env has them, see
-``mjnav.spaces``). ``observation_tensors`` accepts one such dict, a dict of the same
+``mjnav.spaces``), plus an optional ``"arrived"`` bool the acting code adds from the
+env's ``reached_goal`` (an agent knows it was paid for arriving). ``observation_tensors`` accepts one such dict, a dict of the same
 arrays with a leading batch axis, or a list of single dicts, and always returns a batch.
 """
 
@@ -28,6 +29,8 @@ class ObservationBatch:
     """(B, (N-1)·bits) received bits as 0.0/1.0, or None without a channel."""
     position: Tensor | None
     """(B, 2) own (row, col) scaled to [-1, 1] by the maze size, or None if not observed."""
+    arrived: Tensor | None = None
+    """(B, 1) 1.0 where the agent already waits on the goal; None reads as not arrived."""
 
     def __len__(self) -> int:
         return self.features.shape[0]
@@ -82,4 +85,8 @@ def observation_tensors(
             raise ValueError("observations carry 'position': pass the maze size to scale it")
         scale = np.maximum(np.asarray(size, dtype=np.float32) - 1.0, 1.0)
         position_tensor = torch.from_numpy(2.0 * position.astype(np.float32) / scale - 1.0)
-    return ObservationBatch(features, message_tensor, position_tensor)
+    arrived = batched("arrived")
+    arrived_tensor = None
+    if arrived is not None:
+        arrived_tensor = torch.from_numpy(arrived.reshape(len(arrived), 1).astype(np.float32))
+    return ObservationBatch(features, message_tensor, position_tensor, arrived_tensor)

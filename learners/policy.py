@@ -1,16 +1,29 @@
-"""Per-agent policies: graph perception, a recurrent core and two actor-critics.
+"""Per-agent policies: perception, then separate physical and communication networks.
 
-Each agent owns one ``AgentPolicy`` (independent parameters, as in the paper):
+Each agent owns one ``AgentPolicy`` (independent parameters, as in the paper)::
 
-    ObservationBatch ─► GraphEncoder (R-GCN → abstractor → R-GCN, see
-    ``learners.abstractors``) ─► readout ⊕ received bits ⊕ position ─► torso (Linear)
-    ─► core (GRU cell, default on) ─► physical actor-critic: 4 move logits, V
-                                     └► message actor-critic: 2^bits symbol logits, V
+    ObservationBatch ─► perception: GraphEncoder (R-GCN → abstractor → R-GCN → readout,
+                        see ``learners.abstractors``) or FlatEncoder (MLP on the tiles)
+                     ─► inputs = readout ⊕ received bits ⊕ position ⊕ arrived flag
+                     ├► physical network:      torso ─► GRU ─► 4 move logits, V
+                     └► communication network: torso ─► GRU ─► 2^bits symbol logits, V
+
+The paper uses "two separate network policies for the physical and communication
+actions"; here they are separate from the torso on (``separate_networks``, the
+default) and share the agent's perception: the R-GCN stack is 80–90% of the compute
+of a step, so a second copy of it would halve the training rate for a network that
+reads the same view. ``separate_networks=False`` gives one torso and GRU with two
+heads.
 
 The GRU core is on by default: a 7×7 view of a 15×15 maze does not show the goal most
 of the time, and an agent without memory cannot explore systematically (the frontier
 baseline needs its memory of seen cells for the same reason). ``core="none"`` gives
-the paper's feed-forward reading.
+the paper's feed-forward reading. With separate networks each has its own GRU; the
+recurrent state is their concatenation, (B, 2·core_size), so callers carry one tensor.
+
+The arrived flag: an agent on the goal waits there (its moves are ignored) and sees
+itself, not the goal, in the centre of its view; the flag (it knows it was paid
+``reward_goal``) tells its critics it has arrived.
 
 Messages: the message head samples a symbol with the hard straight-through
 Gumbel-softmax and maps it to the env's bit vector (``learners.gumbel``): 0/1 in the
@@ -36,6 +49,8 @@ from mjnav.tiles import N_TILE_CLASSES
 
 N_MOVES = 4
 CORES = ("gru", "none")
+ENCODERS = ("rgcn", "flat")
+READOUTS = ("flat", "pool")
 
 
 @dataclass(frozen=True)
@@ -70,12 +85,33 @@ class PolicyConfig:
     """Hidden width of each actor-critic head."""
     message_tau: float = 1.0
     """Temperature of the message Gumbel-softmax's backward relaxation."""
+    encoder: str = "rgcn"
+    """Perception: ``rgcn`` (the paper's graph pipeline) or ``flat`` (an MLP over the
+    one-hot tiles, no graph: the unstructured baseline the paper argues against)."""
+    readout: str = "flat"
+    """Graph readout: ``flat`` (every node's state in view order, removed nodes zeroed)
+    or ``pool`` (own node ⊕ mean over the kept nodes)."""
+    residual: bool = True
+    """Skip connections in the R-GCN stacks (``learners.rgcn.RGCN``)."""
+    separate_networks: bool = True
+    """Separate torso and GRU for the physical and the communication actions (the paper's)."""
+    flat_hidden: int = 256
+    """Width of the ``flat`` encoder's hidden layer."""
 
     def __post_init__(self) -> None:
         if self.abstractor not in ABSTRACTORS:
             raise ValueError(f"abstractor={self.abstractor!r}: expected one of {ABSTRACTORS}")
         if self.core not in CORES:
             raise ValueError(f"core={self.core!r}: expected one of {CORES}")
+        if self.encoder not in ENCODERS:
+            raise ValueError(f"encoder={self.encoder!r}: expected one of {ENCODERS}")
+        if self.readout not in READOUTS:
+            raise ValueError(f"readout={self.readout!r}: expected one of {READOUTS}")
+        if self.encoder == "flat" and self.abstractor != "none":
+            raise ValueError(
+                f"abstractor={self.abstractor!r} needs the graph: encoder='flat' takes "
+                "abstractor='none'"
+            )
         if not 0 <= self.comm_bits <= 16:
             raise ValueError(f"comm_bits={self.comm_bits!r}: expected 0..16 (2^bits symbols)")
         if self.view < 1 or self.view % 2 == 0:
@@ -86,34 +122,64 @@ class PolicyConfig:
     def has_channel(self) -> bool:
         return self.comm_bits > 0 and self.n_agents > 1
 
+    @property
+    def networks(self) -> int:
+        """How many torso + core stacks an agent has (2 with separate message networks)."""
+        return 2 if self.comm_bits > 0 and self.separate_networks else 1
+
 
 class GraphEncoder(nn.Module):
-    """Node features → readout (batch, 2·d): own node state and masked mean of all nodes."""
+    """Node features → readout (batch, out_channels) and the abstraction loss."""
 
     def __init__(self, config: PolicyConfig):
         super().__init__()
         adjacency = view_adjacency(config.view, config.relations).astype(np.float32)
         self.register_buffer("adjacency", torch.from_numpy(adjacency), persistent=False)
-        r = adjacency.shape[0]
+        r, n = adjacency.shape[0], adjacency.shape[1]
         features = N_TILE_CLASSES + 2
-        self.encoder = RGCN(features, config.hidden, r, config.encoder_layers, config.num_bases)
-        self.abstractor = make_abstractor(config.abstractor, config.hidden, r, N_TILE_CLASSES)
+        self.encoder = RGCN(features, config.hidden, r, config.encoder_layers, config.num_bases,
+                            residual=config.residual)  # fmt: skip
+        options = {"latent": max(1, config.hidden // 2)} if config.abstractor == "rgae" else {}
+        self.abstractor = make_abstractor(config.abstractor, config.hidden, r, N_TILE_CLASSES,
+                                          **options)  # fmt: skip
         d = self.abstractor.out_channels
         self.post = None
         if config.post_layers > 0:
-            self.post = RGCN(d, d, r, config.post_layers, min(config.num_bases, r))
-        self.out_channels = 2 * d
+            self.post = RGCN(d, d, r, config.post_layers, min(config.num_bases, r),
+                             residual=config.residual)  # fmt: skip
+        self.readout = config.readout
+        self.out_channels = n * d if config.readout == "flat" else 2 * d
 
     def forward(
         self, features: Tensor, generator: torch.Generator | None = None
     ) -> tuple[Tensor, Tensor]:
-        """(batch, N, F) features → readout (batch, 2·d) and the abstraction loss."""
+        """(batch, N, F) features → readout (batch, out_channels) and the abstraction loss."""
         h = self.encoder(features, self.adjacency)
         graph = self.abstractor(h, self.adjacency, features, generator)
         z = graph.nodes if self.post is None else self.post(graph.nodes, graph.adjacency)
         mask = graph.node_mask.unsqueeze(-1)
-        pooled = (z * mask).sum(1) / mask.sum(1).clamp_min(1.0)
+        z = z * mask  # removed nodes carry nothing to the readout
+        if self.readout == "flat":
+            return z.flatten(1), graph.loss
+        pooled = z.sum(1) / mask.sum(1).clamp_min(1.0)
         return torch.cat([z[:, z.shape[1] // 2], pooled], dim=-1), graph.loss
+
+
+class FlatEncoder(nn.Module):
+    """One-hot tiles → an MLP hidden layer (batch, flat_hidden): no graph, no abstraction."""
+
+    def __init__(self, config: PolicyConfig):
+        super().__init__()
+        self.classes = N_TILE_CLASSES
+        inputs = config.view * config.view * N_TILE_CLASSES
+        self.body = nn.Sequential(nn.Linear(inputs, config.flat_hidden), nn.ReLU())
+        self.out_channels = config.flat_hidden
+
+    def forward(
+        self, features: Tensor, generator: torch.Generator | None = None
+    ) -> tuple[Tensor, Tensor]:
+        onehot = features[..., : self.classes].flatten(1)
+        return self.body(onehot), features.new_zeros(())
 
 
 class ActorCritic(nn.Module):
@@ -121,6 +187,7 @@ class ActorCritic(nn.Module):
 
     def __init__(self, in_features: int, n_actions: int, hidden: int):
         super().__init__()
+        self.n_actions = n_actions
         self.body = nn.Sequential(nn.Linear(in_features, hidden), nn.ReLU())
         self.policy = nn.Linear(hidden, n_actions)
         self.value = nn.Linear(hidden, 1)
@@ -142,7 +209,7 @@ class PolicyOutput:
     move_value: Tensor
     """(B,) critic of the physical actor-critic."""
     hidden: Tensor | None
-    """(B, core_size) new GRU state, or None without a core."""
+    """(B, networks·core_size) new recurrent state, or None without a core."""
     abstraction_loss: Tensor
     """Scalar loss of the graph abstractor (unweighted)."""
     message_logits: Tensor | None = None
@@ -155,34 +222,68 @@ class PolicyOutput:
     """(B, bits) the symbol's bits, 0/1 forward, straight-through backward."""
 
 
+class Trunk(nn.Module):
+    """Torso (Linear + ReLU), optional GRU cell, then one actor-critic head per action set."""
+
+    def __init__(self, inputs: int, config: PolicyConfig, heads: Sequence[int]):
+        super().__init__()
+        self.torso = nn.Sequential(nn.Linear(inputs, config.core_size), nn.ReLU())
+        self.core = nn.GRUCell(config.core_size, config.core_size) if config.core == "gru" else None
+        self.heads = nn.ModuleList(
+            ActorCritic(config.core_size, a, config.head_hidden) for a in heads
+        )
+
+    def forward(
+        self, x: Tensor, hidden: Tensor | None
+    ) -> tuple[list[tuple[Tensor, Tensor]], Tensor | None]:
+        x = self.torso(x)
+        if self.core is not None:
+            hidden = self.core(x, hidden if hidden is not None else x.new_zeros(x.shape))
+            x = hidden
+        return [head(x) for head in self.heads], hidden
+
+
 class AgentPolicy(nn.Module):
     """One agent's network (see the module docstring)."""
 
     def __init__(self, config: PolicyConfig):
         super().__init__()
         self.config = config
-        self.graph = GraphEncoder(config)
-        inputs = self.graph.out_channels
+        self.perception = FlatEncoder(config) if config.encoder == "flat" else GraphEncoder(config)
+        inputs = self.perception.out_channels + 1  # + arrived flag
         if config.has_channel:
             inputs += (config.n_agents - 1) * config.comm_bits
         if config.observe_position:
             inputs += 2
-        self.torso = nn.Sequential(nn.Linear(inputs, config.core_size), nn.ReLU())
-        self.core = nn.GRUCell(config.core_size, config.core_size) if config.core == "gru" else None
-        self.move_head = ActorCritic(config.core_size, N_MOVES, config.head_hidden)
-        self.message_head = None
+        symbols = 2**config.comm_bits
+        if config.networks == 2:
+            self.trunks = nn.ModuleList([Trunk(inputs, config, [N_MOVES]),
+                                         Trunk(inputs, config, [symbols])])  # fmt: skip
+        else:
+            heads = [N_MOVES] + ([symbols] if config.comm_bits > 0 else [])
+            self.trunks = nn.ModuleList([Trunk(inputs, config, heads)])
         if config.comm_bits > 0:
-            self.message_head = ActorCritic(
-                config.core_size, 2**config.comm_bits, config.head_hidden
-            )
             self.register_buffer("bit_table", bit_table(config.comm_bits), persistent=False)
 
+    @property
+    def move_head(self) -> ActorCritic:
+        return self.trunks[0].heads[0]
+
+    @property
+    def message_head(self) -> ActorCritic | None:
+        if self.config.comm_bits == 0:
+            return None
+        return self.trunks[-1].heads[-1]
+
     def initial_state(self, batch: int) -> Tensor | None:
-        """Zero GRU state (batch, core_size), or None without a core."""
-        return None if self.core is None else torch.zeros(batch, self.config.core_size)
+        """Zero recurrent state (batch, networks·core_size), or None without a core."""
+        if self.config.core == "none":
+            return None
+        return torch.zeros(batch, self.config.networks * self.config.core_size)
 
     def _inputs(self, obs: ObservationBatch, messages: Tensor | None, readout: Tensor) -> Tensor:
-        parts = [readout]
+        arrived = obs.arrived if obs.arrived is not None else readout.new_zeros(len(obs), 1)
+        parts = [readout, arrived]
         if self.config.has_channel:
             received = obs.messages if messages is None else messages
             if received is None:
@@ -205,27 +306,31 @@ class AgentPolicy(nn.Module):
 
         Args:
             obs: the batch from ``learners.observations.observation_tensors``.
-            hidden: GRU state; None starts from zeros.
+            hidden: recurrent state; None starts from zeros.
             messages: (B, (N-1)·bits) received bits overriding ``obs.messages``, e.g. the
                 differentiable output of ``relay``.
             generator: drives the abstractor's and the message's Gumbel noise.
         """
-        readout, abstraction_loss = self.graph(obs.features, generator)
-        x = self.torso(self._inputs(obs, messages, readout))
-        if self.core is not None:
-            hidden = self.core(x, hidden if hidden is not None else self.initial_state(len(obs)))
-            x = hidden
-        move_logits, move_value = self.move_head(x)
-        out = PolicyOutput(move_logits, move_value, hidden, abstraction_loss)
-        if self.message_head is None:
+        readout, abstraction_loss = self.perception(obs.features, generator)
+        x = self._inputs(obs, messages, readout)
+        states = [None] * len(self.trunks) if hidden is None else hidden.chunk(len(self.trunks), -1)
+        heads, new_states = [], []
+        for trunk, state in zip(self.trunks, states, strict=True):
+            out, state = trunk(x, state)
+            heads += out
+            new_states.append(state)
+        new_hidden = None if self.config.core == "none" else torch.cat(new_states, -1)
+        (move_logits, move_value) = heads[0]
+        out = PolicyOutput(move_logits, move_value, new_hidden, abstraction_loss)
+        if self.config.comm_bits == 0:
             return out
-        message_logits, message_value = self.message_head(x)
+        message_logits, message_value = heads[-1]
         if self.training:
             one_hot = gumbel_softmax_st(message_logits, self.config.message_tau, generator)
         else:  # greedy symbol, still differentiable straight-through
             one_hot = straight_through(torch.softmax(message_logits, dim=-1))
         return PolicyOutput(
-            move_logits, move_value, hidden, abstraction_loss, message_logits,
+            move_logits, move_value, new_hidden, abstraction_loss, message_logits,
             message_value, one_hot.argmax(-1), symbols_to_bits(one_hot, self.bit_table),
         )  # fmt: skip
 

@@ -36,6 +36,56 @@ def n_step_returns(rewards: Tensor, dones: Tensor, bootstrap: Tensor, gamma: flo
     return out
 
 
+def gae(
+    rewards: Tensor,
+    values: Tensor,
+    next_values: Tensor,
+    terminated: Tensor,
+    done: Tensor,
+    gamma: float,
+    lam: float,
+) -> Tensor:
+    """Generalised advantage estimates (Schulman et al. 2016), (T, B).
+
+    δ_t = r_t + γ (1 - terminated_t) V'_t - V(s_t), A_t = δ_t + γλ (1 - done_t) A_{t+1}.
+
+    Args:
+        rewards: (T, B) reward of each step.
+        values: (T, B) V(s_t) (detached by the caller or not; the result is detached).
+        next_values: (T, B) V of the state after step t: V(s_{t+1}) inside an episode,
+            the value of the final observation where the episode was truncated (time
+            limit: the state still had a future), anything where it terminated.
+        terminated: (T, B) 1 where the episode ended for good at step t (no bootstrap).
+        done: (T, B) 1 where the episode ended at step t either way (the trace stops).
+        gamma: discount in [0, 1]; lam: λ in [0, 1] (1 gives n-step returns, 0 TD(0)).
+    """
+    if not 0.0 <= gamma <= 1.0 or not 0.0 <= lam <= 1.0:
+        raise ValueError(f"gamma={gamma!r}, lam={lam!r}: expected both in [0, 1]")
+    shapes = {tuple(x.shape) for x in (rewards, values, next_values, terminated, done)}
+    if len(shapes) != 1 or rewards.dim() != 2:
+        raise ValueError(f"expected five (T, B) tensors of one shape, got shapes {sorted(shapes)}")
+    values, next_values = values.detach(), next_values.detach()
+    delta = rewards + gamma * (1.0 - terminated.to(rewards.dtype)) * next_values - values
+    carry = gamma * lam * (1.0 - done.to(rewards.dtype))
+    out = torch.empty_like(rewards)
+    running = torch.zeros_like(rewards[0])
+    for t in range(rewards.shape[0] - 1, -1, -1):
+        running = delta[t] + carry[t] * running
+        out[t] = running
+    return out
+
+
+def normalize(x: Tensor, mask: Tensor | None = None, eps: float = 1e-8) -> Tensor:
+    """(x - mean) / std over the entries where ``mask`` is 1 (all when None)."""
+    if mask is None:
+        return (x - x.mean()) / (x.std(unbiased=False) + eps)
+    weight = mask.to(x.dtype)
+    count = weight.sum().clamp_min(1.0)
+    mean = (x * weight).sum() / count
+    var = ((x - mean).square() * weight).sum() / count
+    return (x - mean) / (var.sqrt() + eps)
+
+
 def advantages(returns: Tensor, values: Tensor) -> Tensor:
     """A_t = R_t - V(s_t), detached: the actor's weight, not a path into the critic."""
     return (returns - values).detach()
@@ -56,15 +106,34 @@ class ActorCriticLoss:
         return self.policy + value_coef * self.value - entropy_coef * self.entropy
 
 
+def _masked_mean(x: Tensor, mask: Tensor | None) -> Tensor:
+    if mask is None:
+        return x.mean()
+    weight = mask.to(x.dtype)
+    return (x * weight).sum() / weight.sum().clamp_min(1.0)
+
+
 def actor_critic_loss(
-    logits: Tensor, actions: Tensor, values: Tensor, returns: Tensor
+    logits: Tensor,
+    actions: Tensor,
+    values: Tensor,
+    returns: Tensor,
+    weights: Tensor | None = None,
+    active: Tensor | None = None,
 ) -> ActorCriticLoss:
-    """Loss terms from logits (T, B, A), taken actions (T, B), values and returns (T, B)."""
+    """Loss terms from logits (T, B, A), taken actions (T, B), values and returns (T, B).
+
+    ``weights`` (T, B) are the actor's advantage weights (default ``returns - values``,
+    detached), e.g. normalised GAE. ``active`` (T, B) masks the policy and entropy terms:
+    0 where the action had no effect (an arrived agent's moves), so it adds no variance.
+    The critic learns from every step.
+    """
     log_probs = torch.log_softmax(logits, dim=-1)
     taken = log_probs.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
     entropy = -(log_probs.exp() * log_probs).sum(-1)
+    weights = advantages(returns, values) if weights is None else weights.detach()
     return ActorCriticLoss(
-        policy=-(taken * advantages(returns, values)).mean(),
+        policy=-_masked_mean(taken * weights, active),
         value=0.5 * (returns - values).square().mean(),
-        entropy=entropy.mean(),
+        entropy=_masked_mean(entropy, active),
     )

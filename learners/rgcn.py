@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import torch
 from torch import Tensor, nn
@@ -35,14 +36,27 @@ def normalize_adjacency(adjacency: Tensor) -> Tensor:
     return adjacency / degree
 
 
-def prepare_adjacency(adjacency: Tensor) -> Tensor:
-    """``normalize_adjacency`` laid out relation-last: (..., R, N, N) → (..., N, N, R).
+@dataclass(frozen=True)
+class PreparedAdjacency:
+    """An adjacency laid out for the layers: relation-last, with inverse degrees.
 
-    Relation-last makes the basis mixing one plain matmul and lets the neighbour sum
-    read the mixed adjacency as (..., N, N·B) without any copy; a stack pays the
-    one permute for all its layers.
+    Normalisation is folded into the basis mixing (``M[i, j, k] = Σ_r A[i, j, r] ·
+    a_rk / c_{i,r}``), so the (…, N, N, R) adjacency is read once per layer and never
+    divided element by element: for a per-graph (masked) adjacency the division and its
+    backward were 13% of a training step.
     """
-    return normalize_adjacency(adjacency).movedim(-3, -1).contiguous()
+
+    relation_last: Tensor
+    """(..., N, N, R) 0/1 or float mask, ``[..., i, j, r] = A[..., r, i, j]``."""
+    inverse_degree: Tensor
+    """(..., N, R) 1 / c_{i,r} (0-degree rows keep 1; their sums are 0 anyway)."""
+
+
+def prepare_adjacency(adjacency: Tensor) -> PreparedAdjacency:
+    """(..., R, N, N) adjacency → ``PreparedAdjacency`` (a view, no copy when it can)."""
+    relation_last = adjacency.movedim(-3, -1)
+    degree = relation_last.sum(dim=-2)  # Σ_j, (..., N, R)
+    return PreparedAdjacency(relation_last, 1.0 / degree.clamp_min(1.0))
 
 
 class RGCNLayer(nn.Module):
@@ -133,15 +147,17 @@ class RGCNLayer(nn.Module):
         """h (batch, N, in), adjacency (batch, R, N, N) or shared (R, N, N) → (batch, N, out)."""
         return self.propagate(h, prepare_adjacency(adjacency))
 
-    def propagate(self, h: Tensor, prepared: Tensor) -> Tensor:
+    def propagate(self, h: Tensor, prepared: PreparedAdjacency) -> Tensor:
         """The layer on an adjacency already passed through ``prepare_adjacency``."""
-        n, r = prepared.shape[-2], prepared.shape[-1]
+        n, r = prepared.relation_last.shape[-2], prepared.relation_last.shape[-1]
         if r != self.num_relations or h.shape[-1] != self.in_channels or h.shape[-2] != n:
             raise ValueError(
                 f"expected h (..., {n}, {self.in_channels}) and prepared adjacency (..., N, N, "
-                f"{self.num_relations}); got h {tuple(h.shape)}, adjacency {tuple(prepared.shape)}"
+                f"{self.num_relations}); got h {tuple(h.shape)}, adjacency "
+                f"{tuple(prepared.relation_last.shape)}"
             )
-        mixed = (prepared @ self.comp).flatten(-2)  # (..., N, N·B), index (j, k)
+        comp = prepared.inverse_degree.unsqueeze(-1) * self.comp  # (..., N, R, B)
+        mixed = (prepared.relation_last @ comp).flatten(-2)  # (..., N, N·B), index (j, k)
         projected = (h @ self.bases.transpose(0, 1).flatten(1)).unflatten(
             -1, (-1, self.out_channels)
         )
@@ -173,6 +189,11 @@ class RGCN(nn.Module):
         activation: σ of every layer.
         final_activation: apply σ after the last layer too (False gives raw outputs,
             e.g. autoencoder latents).
+        residual: add each layer's input to its output where the sizes match
+            (``h ← h + layer(h)``). Without it, a deep stack of degree-normalised means
+            smooths the view: 8 plain layers learnt nothing in 20 minutes of PPO where an
+            MLP over the same tiles learnt (issue 9); the skip path keeps every node's own
+            tile in its state, so depth adds context instead of washing it out.
     """
 
     def __init__(
@@ -185,6 +206,7 @@ class RGCN(nn.Module):
         out_channels: int | None = None,
         activation: str | None = "relu",
         final_activation: bool = True,
+        residual: bool = False,
     ):
         super().__init__()
         if isinstance(num_layers, bool) or not isinstance(num_layers, int) or num_layers < 1:
@@ -203,6 +225,7 @@ class RGCN(nn.Module):
         )
         self.in_channels, self.out_channels = in_channels, out
         self.num_relations = num_relations
+        self.residual = residual
 
     def reset_parameters(self) -> None:
         for layer in self.layers:
@@ -212,5 +235,6 @@ class RGCN(nn.Module):
         """h (batch, N, in), adjacency (batch, R, N, N) or shared (R, N, N) → (batch, N, out)."""
         prepared = prepare_adjacency(adjacency)
         for layer in self.layers:
-            h = layer.propagate(h, prepared)
+            out = layer.propagate(h, prepared)
+            h = h + out if self.residual and out.shape == h.shape else out
         return h

@@ -31,34 +31,49 @@ def graph():
     return h, adjacency, features
 
 
-def _dropping_everything() -> MLPAbstractor:
+def _scoring_everything(bias: float) -> MLPAbstractor:
     abstractor = MLPAbstractor(8, 14)
     with torch.no_grad():
-        abstractor.out.bias.fill_(-100.0)  # every free edge scores "drop"
+        abstractor.out.weight.zero_()
+        abstractor.out.bias.fill_(bias)  # every scored edge: keep (> 0) or drop (< 0)
     return abstractor
 
 
-def test_mlp_always_keeps_edges_touching_the_own_node(graph):
+def test_mlp_keeping_every_edge_hands_on_the_whole_graph(graph):
     h, adjacency, features = graph
-    out = _dropping_everything()(h, adjacency, features, torch.Generator().manual_seed(0))
-    own = torch.zeros_like(adjacency, dtype=torch.bool)
-    own[:, CENTRE, :] = own[:, :, CENTRE] = True
-    expected = adjacency * own
-    assert torch.equal(out.adjacency.detach(), expected.expand_as(out.adjacency))
-
-
-def test_mlp_nodes_without_edges_leave_the_readout(graph):
-    h, adjacency, features = graph
-    abstractor = _dropping_everything()
-    out = abstractor(h, adjacency, features, torch.Generator().manual_seed(0))
-    # Every node of the view is related to the centre by some relation, so all stay...
+    out = _scoring_everything(100.0)(h, adjacency, features, torch.Generator().manual_seed(0))
+    assert torch.equal(out.adjacency.detach(), adjacency.expand_as(out.adjacency))
     assert torch.equal(out.node_mask, torch.ones(3, VIEW * VIEW))
-    # ...until the graph has relations that leave some of them unconnected.
+
+
+def test_mlp_nodes_whose_scored_edges_all_drop_are_removed_with_the_agents_edges(graph):
+    # With all14 the agent relates to every tile; those always-kept edges must not keep
+    # a node alive on their own, or the abstractor could never remove anything.
+    h, adjacency, features = graph
+    out = _scoring_everything(-100.0)(h, adjacency, features, torch.Generator().manual_seed(0))
+    only_agent = torch.zeros(3, VIEW * VIEW)
+    only_agent[:, CENTRE] = 1.0
+    assert torch.equal(out.node_mask, only_agent)
+    assert out.adjacency.detach().sum() == 0  # the centre has no neighbour left
+
+
+def test_mlp_agent_edges_live_while_their_other_end_does(graph):
+    h, adjacency, features = graph
+    abstractor = _scoring_everything(100.0)
     local = adjacency.clone()
-    local[8:] = 0  # only the 8 local relations: the centre reaches its 8 neighbours
+    local[8:] = 0  # only the 8 local relations
+    with torch.no_grad():  # drop every scored edge of node 0 (a corner) only
+        abstractor.out.bias.fill_(0.0)
+        abstractor.target.bias.zero_()
+    scores = torch.full((3, 25, 25, 14), 100.0)
+    scores[:, 0, :, :] = scores[:, :, 0, :] = -100.0
+    abstractor.edge_scores = lambda _h: scores  # type: ignore[method-assign]
     out = abstractor(h, local, features, torch.Generator().manual_seed(0))
-    kept_nodes = out.node_mask[0].nonzero().flatten().tolist()
-    assert kept_nodes == [6, 7, 8, 11, 12, 13, 16, 17, 18]
+    assert out.node_mask[:, 0].sum() == 0 and out.node_mask[:, 1:].min() == 1
+    assert out.adjacency[:, :, 0, :].sum() == 0 and out.adjacency[:, :, :, 0].sum() == 0
+    # The agent's edges to its neighbours (6, 7, 8, 11, 13, 16, 17, 18) are all there.
+    own = local[:, CENTRE].expand(3, -1, -1)
+    assert torch.equal(out.adjacency[:, :, CENTRE].detach(), own)
 
 
 def test_mlp_loss_is_the_sum_of_frobenius_norms(graph):
@@ -115,6 +130,16 @@ def test_rgae_hands_on_latents_and_the_unchanged_graph(graph):
     assert out.adjacency is adjacency
     adjacency_logits, class_logits = RGAEAbstractor(8, 14, latent=6).decode(out.nodes)
     assert adjacency_logits.shape == (3, 14, 25, 25) and class_logits.shape == (3, 25, 5)
+
+
+def test_rgae_target_is_the_objects_graph_and_varies_with_the_view(graph):
+    h, adjacency, features = graph
+    target = RGAEAbstractor(8, 14, latent=6).object_adjacency(adjacency, features)
+    assert not torch.equal(target[0], target[1])  # two different views, two targets
+    floor = features[0, :, 0] == 1
+    assert target[0][:, floor].sum() == 0 and target[0][:, :, floor].sum() == 0
+    objects = ~floor
+    assert torch.equal(target[0][:, objects][:, :, objects], adjacency[:, objects][:, :, objects])
 
 
 def test_none_passes_through(graph):

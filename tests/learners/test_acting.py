@@ -50,3 +50,22 @@ def test_policy_agent_plays_evaluation_episodes():
     results = evaluate(env, agent, episodes=2, seed=0)
     assert results["episode_length"].mean <= 12
     assert 0.0 <= results["team_success"].mean <= 1.0
+
+
+def test_truncated_copies_bootstrap_from_their_final_observation():
+    """collect() records V(final obs) for copies the time limit cut, zeros elsewhere."""
+    from learners.a3c_config import TrainSpec
+    from learners.a3c_worker import collect, start_worker
+
+    env_cfg = NavConfig(size=7, density=0.0, max_steps=3, comm_bits=2)
+    spec = TrainSpec.build(env_cfg, {"abstractor": "none", "encoder_layers": 1, "hidden": 8,
+                                     "core_size": 8, "head_hidden": 8},
+                           {"envs_per_worker": 4, "t_max": 3})  # fmt: skip
+    env, local, state = start_worker(spec, 0)
+    with torch.no_grad():
+        rollout = collect(local, env, state, 3)
+    truncated = rollout.truncated[-1]
+    assert truncated.any()
+    final = rollout.final_values[-1]
+    assert (final[truncated].abs() > 0).all()
+    assert (final[~truncated] == 0).all() and all((v == 0).all() for v in rollout.final_values[:-1])

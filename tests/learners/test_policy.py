@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 
@@ -34,7 +35,7 @@ def test_output_shapes(observations, abstractor, core):
     assert set(out.message_bits.detach().unique().tolist()) <= {0.0, 1.0}
     assert (out.hidden is None) == (core == "none")
     if core == "gru":
-        assert out.hidden.shape == (4, 16)
+        assert out.hidden.shape == (4, 2 * 16)  # separate move and message GRUs
     assert out.abstraction_loss.dim() == 0
 
 
@@ -115,3 +116,51 @@ def test_missing_inputs_raise(observations):
 def test_config_rejects_bad_values(field, value):
     with pytest.raises(ValueError, match=field):
         PolicyConfig(**{field: value})
+
+
+def test_the_mlp_abstractors_mask_reaches_the_action_distribution(observations):
+    torch.manual_seed(0)
+    config = PolicyConfig(**SMALL, comm_bits=3, observe_position=True, abstractor="mlp")
+    policy = AgentPolicy(config).eval()  # eval: the mask is the scores' sign, no noise
+    batch = observation_tensors([observations["robot_0"]] * 2, size=(9, 9))
+    abstractor = policy.perception.abstractor
+    logits = []
+    for bias in (100.0, -100.0):  # keep every edge, then drop every scored edge
+        with torch.no_grad():
+            abstractor.out.weight.zero_()
+            abstractor.out.bias.fill_(bias)
+        logits.append(policy(batch).move_logits)
+    assert (logits[0] - logits[1]).abs().max() > 1e-4
+
+
+def test_flat_encoder_reads_tiles_without_a_graph(observations):
+    config = PolicyConfig(**SMALL, comm_bits=3, observe_position=True, encoder="flat",
+                          abstractor="none")  # fmt: skip
+    policy = AgentPolicy(config)
+    assert not any("rgcn" in type(m).__module__ for m in policy.modules())
+    out = policy(observation_tensors([observations["robot_0"]] * 4, size=(9, 9)))
+    assert out.move_logits.shape == (4, 4) and out.message_bits.shape == (4, 3)
+    with pytest.raises(ValueError, match="encoder='flat'"):
+        PolicyConfig(encoder="flat", abstractor="mlp")
+
+
+def test_separate_networks_share_only_perception(observations):
+    config = PolicyConfig(**SMALL, comm_bits=3, observe_position=True, abstractor="none")
+    policy = AgentPolicy(config)
+    out = policy(observation_tensors(observations["robot_0"], size=(9, 9)))
+    out.message_logits.sum().backward()
+    assert all(p.grad is None for p in policy.trunks[0].parameters())  # the move network
+    assert any(p.grad is not None for p in policy.perception.parameters())
+    shared = AgentPolicy(PolicyConfig(**SMALL, comm_bits=3, abstractor="none",
+                                      separate_networks=False))  # fmt: skip
+    assert len(shared.trunks) == 1 and shared.initial_state(2).shape == (2, 16)
+
+
+def test_arrived_flag_changes_the_critic(observations):
+    torch.manual_seed(0)
+    config = PolicyConfig(**SMALL, abstractor="none")
+    policy = AgentPolicy(config)
+    obs = {"tiles": observations["robot_0"]["tiles"]}
+    waiting = observation_tensors({**obs, "arrived": np.array(True)})
+    moving = observation_tensors(obs)
+    assert policy(waiting).move_value.item() != policy(moving).move_value.item()

@@ -52,3 +52,43 @@ def test_actor_critic_loss_terms():
     loss.total(0.5, 0.01).backward()
     assert logits.grad[0, 0, 2] < 0  # a positive advantage makes the taken action likelier
     assert values.grad.item() == pytest.approx(-0.5)
+
+
+def test_gae_bootstraps_truncation_from_the_final_value_and_not_termination():
+    from learners.returns import gae
+
+    rewards = torch.tensor([[0.0, 0.0], [1.0, 1.0]])  # two copies, two steps
+    values = torch.tensor([[0.5, 0.5], [0.5, 0.5]])
+    # Copy 0 truncates at step 1 (final observation worth 2.0), copy 1 terminates there.
+    next_values = torch.tensor([[0.5, 0.5], [2.0, 2.0]])
+    terminated = torch.tensor([[0.0, 0.0], [0.0, 1.0]])
+    done = torch.tensor([[0.0, 0.0], [1.0, 1.0]])
+    adv = gae(rewards, values, next_values, terminated, done, gamma=0.9, lam=1.0)
+    assert adv[1, 0].item() == pytest.approx(1.0 + 0.9 * 2.0 - 0.5)
+    assert adv[1, 1].item() == pytest.approx(1.0 - 0.5)
+    # λ = 1: A_0 = δ_0 + γ A_1
+    assert adv[0, 0].item() == pytest.approx(0.9 * 0.5 - 0.5 + 0.9 * adv[1, 0].item())
+
+
+def test_gae_with_lambda_one_matches_n_step_returns():
+    from learners.returns import gae
+
+    g = torch.Generator().manual_seed(0)
+    rewards = torch.rand(6, 3, generator=g)
+    values = torch.rand(6, 3, generator=g)
+    bootstrap = torch.rand(3, generator=g)
+    dones = (torch.rand(6, 3, generator=g) > 0.7).float()
+    next_values = torch.cat([values[1:], bootstrap[None]])
+    adv = gae(rewards, values, next_values, dones, dones, gamma=0.95, lam=1.0)
+    expected = n_step_returns(rewards, dones, bootstrap, 0.95) - values
+    assert torch.allclose(adv, expected, atol=1e-6)
+
+
+def test_masked_actor_loss_ignores_inactive_steps():
+    logits = torch.zeros(2, 1, 4, requires_grad=True)
+    actions = torch.zeros(2, 1, dtype=torch.long)
+    weights = torch.tensor([[1.0], [5.0]])
+    active = torch.tensor([[True], [False]])
+    loss = actor_critic_loss(logits, actions, torch.zeros(2, 1), torch.zeros(2, 1), weights, active)
+    loss.policy.backward()
+    assert logits.grad[1].abs().sum() == 0 and logits.grad[0].abs().sum() > 0

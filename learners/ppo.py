@@ -1,0 +1,176 @@
+"""PPO updates (Schulman et al. 2017) of the same per-agent policies, inside the A3C workers.
+
+With ``algorithm = "ppo"`` a worker collects its ``t_max``-step rollout without a graph,
+computes GAE once, then makes ``epochs`` passes over it in ``minibatches`` groups of env
+copies, each pass replaying the team through the recorded observations (recurrent
+state from the rollout's start, reset where episodes ended) and optimising the clipped
+surrogate. Every minibatch's gradient goes to the shared Adam like an A3C update, so
+the process layout, the supervisor, checkpoints, evaluation and the Ray path are the
+trainer's; only the update rule differs.
+
+Why it is here: A3C's one gradient step per sample needed ~250k decision steps before
+a flat MLP policy left random level on 9×9 mazes; reusing each rollout for several
+clipped steps is the usual cure (the plain PPO of issue 9 solved the paper setting in
+15 minutes on one core).
+
+Messages in the replay: the receivers read exactly the bits the channel delivered
+(``relay`` keeps the forward values) with the gradient flowing to the senders' new
+straight-through bits, so the message networks are trained across agents as in A3C;
+each message policy's surrogate uses the log-probability of the symbol it sent.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from learners.a3c_config import TrainSpec
+from learners.a3c_worker import Rollout, WorkerState, collect, rollout_advantages, values_of
+from learners.acting import team_step
+from learners.policy import PolicyOutput
+from learners.returns import normalize
+from mjnav.batch import BatchGridWorld
+
+
+def replay(
+    policies: nn.ModuleList, rollout: Rollout, copies: np.ndarray, size: tuple[int, int]
+) -> list[list[PolicyOutput]]:
+    """The team's outputs (with gradients) at every step of ``rollout``, for ``copies``."""
+    index = torch.from_numpy(copies)
+    hidden = [None if h is None else h[index] for h in rollout.start_hidden]
+    sent = None if rollout.start_sent is None else [s[index] for s in rollout.start_sent]
+    steps = []
+    for t, obs in enumerate(rollout.observations):
+        arrived = ~rollout.active[t][copies]
+        outputs = team_step(policies, obs.take(copies), hidden, sent, size, arrived=arrived)
+        done = rollout.terminated[t][copies] | rollout.truncated[t][copies]
+        alive = torch.from_numpy(~done).float()[:, None]
+        hidden = [None if o.hidden is None else o.hidden * alive for o in outputs]
+        if outputs[0].message_bits is not None:
+            sent = [o.message_bits * alive for o in outputs]
+        steps.append(outputs)
+    return steps
+
+
+def clipped_surrogate(
+    logits: Tensor, actions: Tensor, old_log_probs: Tensor, weights: Tensor, clip: float,
+    active: Tensor | None = None,
+) -> tuple[Tensor, Tensor]:  # fmt: skip
+    """PPO's clipped objective as a loss, and the mean entropy, over (T, B) entries."""
+    log_probs = torch.log_softmax(logits, -1)
+    taken = log_probs.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
+    ratio = (taken - old_log_probs).exp()
+    surrogate = torch.minimum(ratio * weights, ratio.clamp(1 - clip, 1 + clip) * weights)
+    entropy = -(log_probs.exp() * log_probs).sum(-1)
+    if active is None:
+        return -surrogate.mean(), entropy.mean()
+    w = active.float()
+    count = w.sum().clamp_min(1.0)
+    return -(surrogate * w).sum() / count, (entropy * w).sum() / count
+
+
+def old_log_probs(logits: Tensor, actions: Tensor) -> Tensor:
+    return torch.log_softmax(logits, -1).gather(-1, actions.unsqueeze(-1)).squeeze(-1)
+
+
+def minibatch_loss(
+    policies: nn.ModuleList, rollout: Rollout, copies: np.ndarray, targets: dict[str, Tensor],
+    spec: TrainSpec,
+) -> tuple[Tensor, dict[str, float]]:  # fmt: skip
+    """The PPO loss of every agent's two networks on the env copies ``copies``."""
+    cfg = spec.a3c
+    steps = replay(policies, rollout, copies, spec.env.size)
+    values = torch.stack([values_of(outputs) for outputs in steps])  # (T, b, N, 2)
+    adv, returns = targets["adv"][:, copies], targets["returns"][:, copies]
+    active = targets["active"][:, copies]
+    total, info = torch.zeros(()), {}
+    for i in range(len(policies)):
+        mine = [outputs[i] for outputs in steps]
+        weights = adv[..., i, 0]
+        if cfg.normalize_advantages:
+            weights = normalize(weights, active[..., i])
+        logits = torch.stack([o.move_logits for o in mine])
+        policy, entropy = clipped_surrogate(
+            logits, targets["moves"][:, copies, i], targets["move_logp"][:, copies, i], weights,
+            cfg.clip, active[..., i],
+        )  # fmt: skip
+        value = 0.5 * (returns[..., i, 0] - values[..., i, 0]).square().mean()
+        abstraction = torch.stack([o.abstraction_loss for o in mine]).mean()
+        loss = policy + cfg.value_coef * value - cfg.entropy_coef * entropy
+        loss = loss + cfg.abstraction_coef * abstraction
+        info |= {f"agent{i}_policy": policy.item(), f"agent{i}_value": value.item(),
+                 f"agent{i}_entropy": entropy.item(), f"agent{i}_abstraction": abstraction.item()}  # fmt: skip
+        if mine[0].message_logits is not None:
+            weights = adv[..., i, 1]
+            if cfg.normalize_advantages:
+                weights = normalize(weights)
+            logits = torch.stack([o.message_logits for o in mine])
+            m_policy, m_entropy = clipped_surrogate(
+                logits, targets["symbols"][:, copies, i], targets["symbol_logp"][:, copies, i],
+                weights, cfg.clip,
+            )  # fmt: skip
+            m_value = 0.5 * (returns[..., i, 1] - values[..., i, 1]).square().mean()
+            loss = loss + m_policy + cfg.value_coef * m_value - cfg.message_entropy_coef * m_entropy
+            info[f"agent{i}_message_entropy"] = m_entropy.item()
+        total = total + loss
+    info["total"] = total.item()
+    return total, info
+
+
+def rollout_targets(
+    rollout: Rollout, last: list[PolicyOutput], spec: TrainSpec
+) -> dict[str, Tensor]:
+    """Advantages, returns, actions and the behaviour policy's log-probabilities."""
+    values = torch.stack([values_of(outputs) for outputs in rollout.outputs])
+    adv = rollout_advantages(rollout, values, values_of(last), spec)
+    moves = torch.stack(rollout.moves)  # (T, B, N)
+    move_logits = torch.stack(
+        [torch.stack([o.move_logits for o in out], 1) for out in rollout.outputs]
+    )
+    targets = {
+        "adv": adv, "returns": adv + values, "moves": moves,
+        "move_logp": old_log_probs(move_logits, moves),
+        "active": torch.from_numpy(np.stack(rollout.active)),
+    }  # fmt: skip
+    if rollout.outputs[0][0].message_logits is not None:
+        symbols = torch.stack(
+            [torch.stack([o.message_symbol for o in out], 1) for out in rollout.outputs]
+        )
+        logits = torch.stack(
+            [torch.stack([o.message_logits for o in out], 1) for out in rollout.outputs]
+        )
+        targets |= {"symbols": symbols, "symbol_logp": old_log_probs(logits, symbols)}
+    return targets
+
+
+def ppo_rollout(
+    local: nn.ModuleList,
+    env: BatchGridWorld,
+    state: WorkerState,
+    spec: TrainSpec,
+    step: Callable[[], float],
+) -> tuple[Rollout, dict[str, float]]:
+    """Collect one rollout and make ``epochs × minibatches`` updates from it.
+
+    ``step()`` is called after each minibatch's backward pass: it applies ``local``'s
+    gradients (to the shared optimizer, in A3C's workers) and returns the gradient norm.
+    """
+    cfg = spec.a3c
+    state.detach()
+    with torch.no_grad():
+        rollout = collect(local, env, state, cfg.t_max)
+        last = team_step(local, state.obs, state.hidden, state.sent, spec.env.size,
+                         arrived=state.arrived)  # fmt: skip
+    targets = rollout_targets(rollout, last, spec)
+    rng = np.random.default_rng(int(torch.randint(0, 2**31, ()).item()))
+    info: dict[str, float] = {}
+    for _ in range(cfg.epochs):
+        for copies in np.array_split(rng.permutation(env.num_envs), cfg.minibatches):
+            loss, info = minibatch_loss(local, rollout, np.sort(copies), targets, spec)
+            local.zero_grad(set_to_none=True)
+            loss.backward()
+            info["grad_norm"] = step()
+    return rollout, info
