@@ -280,6 +280,8 @@ def transfer_table(evals: dict[str, dict[str, dict[int, dict[str, Any]]]]) -> li
              "perception accuracy: segmented tiles equal to the ground truth; rule agreement: "
              "steps whose resulting cells equal the grid rules' for the same cells and moves.", ""]  # fmt: skip
     for variant in evals[base]:
+        if not any(variant in evals[p] for p in physics):
+            continue  # e.g. a baseline played on the grid evaluation only
         cols = [base, *physics]
         lines += [f"Variant `{variant}`:", "",
                   "| metric | " + " | ".join(cols) + " | " + " | ".join(f"gap {p}" for p in physics) + " |",

@@ -64,6 +64,9 @@ def run_scenario(
             train_phase(scenario, variant, seed, out, budget, log, quiet)
             for spec in scenario.evals:
                 eval_phase(scenario, variant, seed, spec, out, budget, log)
+    for spec in scenario.evals:
+        for baseline in spec.baselines:
+            baseline_phase(scenario, spec, baseline, out, budget, log)
     if scenario.video is not None:
         video_phase(scenario, out, seeds[0], log)
     return report_phase(scenario, out)
@@ -117,6 +120,29 @@ def eval_phase(scenario, variant, seed, spec: EvalSpec, out, budget, log) -> Non
     else:
         results = _evaluate_envs(seed_dir(out, variant, seed), env_cfg, episodes, spec, seed)
     meta = {"variant": variant.name, "train_seed": seed, "backend": spec.backend,
+            "episodes": episodes, "seed": spec.seed, "greedy": spec.greedy,
+            "env": as_dict(env_cfg), "physics": dict(spec.physics)}  # fmt: skip
+    write_json(path, results, meta)
+
+
+def baseline_phase(scenario, spec: EvalSpec, baseline: str, out, budget, log) -> None:
+    """A baseline on the evaluation's episodes, stored as variant ``baseline-<name>``."""
+    from learners.evaluate import evaluate, write_json
+
+    path = out / f"baseline-{baseline}" / "seed_0" / "eval" / f"{spec.name}.json"
+    if path.exists():
+        log(f"[eval] baseline {baseline} {spec.name}: done, skipped")
+        return
+    episodes = min(spec.episodes, budget.episodes) if budget.episodes else spec.episodes
+    env_cfg = scenario.eval_env(scenario.variants[0], spec)
+    log(f"[eval] baseline {baseline} {spec.name}: {episodes} episodes on {spec.backend}")
+    env = mjnav.parallel_env(spec.backend, config=env_cfg, **spec.physics)
+    try:
+        agent = make_agent(env, baseline=baseline, seed=0)
+        results = evaluate(env, agent, episodes, seed=spec.seed)
+    finally:
+        env.close()
+    meta = {"variant": f"baseline-{baseline}", "train_seed": 0, "backend": spec.backend,
             "episodes": episodes, "seed": spec.seed, "greedy": spec.greedy,
             "env": as_dict(env_cfg), "physics": dict(spec.physics)}  # fmt: skip
     write_json(path, results, meta)

@@ -83,6 +83,9 @@ class EvalSpec:
     """Overrides of the training env (density, size, max_steps, ...)."""
     physics: dict[str, Any] = field(default_factory=dict)
     """MuJoCo backend options (perception = "camera" | "oracle", ...)."""
+    baselines: tuple[str, ...] = ()
+    """Baselines (``learners.baselines``) played on the same episodes, reported beside
+    the learned policies as variants ``baseline-<name>``."""
 
 
 @dataclass(frozen=True)
@@ -265,6 +268,15 @@ def validate_scenario(scenario: Scenario) -> None:
         if scenario.video.variant:
             scenario.variant(scenario.video.variant)
         _check_backend(scenario.video.backend, scenario.video.physics)
+    from learners.baselines import BASELINES
+
+    for spec in scenario.evals:
+        unknown = [b for b in spec.baselines if b not in BASELINES]
+        if unknown:
+            raise ConfigError(
+                f"{where}: eval {spec.name!r}: unknown baselines {unknown}; expected names "
+                f"from {sorted(BASELINES)}"
+            )
     eval_names = {e.name for e in scenario.evals}
     missing = [b for b in scenario.report.bars if b not in eval_names]
     if missing:
