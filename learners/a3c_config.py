@@ -19,6 +19,7 @@ from mjnav.config import NavConfig, as_dict, from_dict
 #: PolicyConfig fields that are read off the env, never set on their own.
 ENV_DERIVED = ("view", "n_agents", "comm_bits", "observe_position")
 ALGORITHMS = ("a3c", "ppo")
+ADVANTAGE_NORMS = ("running", "batch", "none")
 
 
 @dataclass(frozen=True)
@@ -49,8 +50,10 @@ class A3CConfig:
     """Discount factor."""
     gae_lambda: float = 0.95
     """λ of the generalised advantage estimates (1.0 gives the paper's n-step returns)."""
-    normalize_advantages: bool = True
-    """Normalise each actor's advantages to zero mean, unit std over the rollout."""
+    advantage_norm: str = "running"
+    """How actors' advantages are scaled: ``running`` (divided by a running RMS over the
+    worker's rollouts, ``learners.returns.RunningScale``), ``batch`` (zero mean, unit std
+    per rollout) or ``none``."""
     team_reward: bool = True
     """Train every agent on the team's summed reward (the paper's objective); False gives
     each agent its own reward."""
@@ -99,6 +102,11 @@ class A3CConfig:
                 raise ValueError(
                     f"{name}={getattr(self, name)!r} is invalid: expected a value in [0, 1]"
                 )
+        if self.advantage_norm not in ADVANTAGE_NORMS:
+            raise ValueError(
+                f"advantage_norm={self.advantage_norm!r} is invalid: expected one of "
+                f"{ADVANTAGE_NORMS}"
+            )
         if self.algorithm not in ALGORITHMS:
             raise ValueError(
                 f"algorithm={self.algorithm!r} is invalid: expected one of {ALGORITHMS}"

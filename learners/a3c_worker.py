@@ -43,7 +43,7 @@ from learners.acting import team_step
 from learners.env_batch import make_batch_env
 from learners.evaluate import spl
 from learners.policy import PolicyOutput, make_policies, sample_moves
-from learners.returns import actor_critic_loss, gae, normalize
+from learners.returns import RunningScale, actor_critic_loss, gae, normalize
 from learners.shared_adam import SharedAdam
 from mjnav.batch import BatchGridWorld, BatchObs, BatchStep
 
@@ -81,6 +81,8 @@ class WorkerState:
     sent: list[Tensor] | None = None
     arrived: np.ndarray | None = None
     """bool (B, N) agents waiting on the goal in the current episodes."""
+    scale: RunningScale = field(default_factory=RunningScale)
+    """Running RMS of the advantages (``advantage_norm = "running"``)."""
 
     def detach(self) -> None:
         """Cut the graph at the rollout boundary (truncated backpropagation)."""
@@ -196,6 +198,19 @@ def rollout_advantages(
     return out.T.reshape(b, n, k, t).movedim(-1, 0)
 
 
+def scale_advantages(adv: Tensor, active: Tensor, state: WorkerState, how: str) -> Tensor:
+    """(T, B, N, 2) actor weights from the advantages by ``A3CConfig.advantage_norm``."""
+    if how == "running":
+        return state.scale(adv)
+    if how == "none":
+        return adv
+    out = torch.empty_like(adv)
+    for i in range(adv.shape[2]):
+        out[..., i, 0] = normalize(adv[..., i, 0], active[..., i])
+        out[..., i, 1] = normalize(adv[..., i, 1])
+    return out
+
+
 def rollout_loss(
     policies: nn.ModuleList, rollout: Rollout, state: WorkerState, spec: TrainSpec
 ) -> tuple[Tensor, dict[str, float]]:
@@ -208,13 +223,12 @@ def rollout_loss(
     adv = rollout_advantages(rollout, values, values_of(last), spec)
     returns = adv + values.detach()
     active = torch.from_numpy(np.stack(rollout.active))  # (T, B, N)
+    scaled = scale_advantages(adv, active, state, cfg.advantage_norm)
     total = torch.zeros(())
     info: dict[str, float] = {}
     for i in range(len(policies)):
         steps = [outputs[i] for outputs in rollout.outputs]
-        weights = adv[..., i, 0]
-        if cfg.normalize_advantages:
-            weights = normalize(weights, active[..., i])
+        weights = scaled[..., i, 0]
         actions = torch.stack([m[:, i] for m in rollout.moves])
         move = actor_critic_loss(
             stack(steps, "move_logits"), actions, values[..., i, 0], returns[..., i, 0],
@@ -226,9 +240,7 @@ def rollout_loss(
                  f"agent{i}_entropy": move.entropy.item(),
                  f"agent{i}_abstraction": abstraction.item()}  # fmt: skip
         if steps[0].message_value is not None:
-            weights = adv[..., i, 1]
-            if cfg.normalize_advantages:
-                weights = normalize(weights)
+            weights = scaled[..., i, 1]
             message = actor_critic_loss(
                 stack(steps, "message_logits"), stack(steps, "message_symbol"),
                 values[..., i, 1], returns[..., i, 1], weights,

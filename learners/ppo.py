@@ -28,10 +28,16 @@ import torch
 from torch import Tensor, nn
 
 from learners.a3c_config import TrainSpec
-from learners.a3c_worker import Rollout, WorkerState, collect, rollout_advantages, values_of
+from learners.a3c_worker import (
+    Rollout,
+    WorkerState,
+    collect,
+    rollout_advantages,
+    scale_advantages,
+    values_of,
+)
 from learners.acting import team_step
 from learners.policy import PolicyOutput
-from learners.returns import normalize
 from mjnav.batch import BatchGridWorld
 
 
@@ -84,14 +90,12 @@ def minibatch_loss(
     cfg = spec.a3c
     steps = replay(policies, rollout, copies, spec.env.size)
     values = torch.stack([values_of(outputs) for outputs in steps])  # (T, b, N, 2)
-    adv, returns = targets["adv"][:, copies], targets["returns"][:, copies]
+    adv, returns = targets["weights"][:, copies], targets["returns"][:, copies]
     active = targets["active"][:, copies]
     total, info = torch.zeros(()), {}
     for i in range(len(policies)):
         mine = [outputs[i] for outputs in steps]
         weights = adv[..., i, 0]
-        if cfg.normalize_advantages:
-            weights = normalize(weights, active[..., i])
         logits = torch.stack([o.move_logits for o in mine])
         policy, entropy = clipped_surrogate(
             logits, targets["moves"][:, copies, i], targets["move_logp"][:, copies, i], weights,
@@ -105,8 +109,6 @@ def minibatch_loss(
                  f"agent{i}_entropy": entropy.item(), f"agent{i}_abstraction": abstraction.item()}  # fmt: skip
         if mine[0].message_logits is not None:
             weights = adv[..., i, 1]
-            if cfg.normalize_advantages:
-                weights = normalize(weights)
             logits = torch.stack([o.message_logits for o in mine])
             m_policy, m_entropy = clipped_surrogate(
                 logits, targets["symbols"][:, copies, i], targets["symbol_logp"][:, copies, i],
@@ -121,19 +123,20 @@ def minibatch_loss(
 
 
 def rollout_targets(
-    rollout: Rollout, last: list[PolicyOutput], spec: TrainSpec
+    rollout: Rollout, last: list[PolicyOutput], state: WorkerState, spec: TrainSpec
 ) -> dict[str, Tensor]:
-    """Advantages, returns, actions and the behaviour policy's log-probabilities."""
+    """Actor weights, returns, actions and the behaviour policy's log-probabilities."""
     values = torch.stack([values_of(outputs) for outputs in rollout.outputs])
     adv = rollout_advantages(rollout, values, values_of(last), spec)
+    active = torch.from_numpy(np.stack(rollout.active))
     moves = torch.stack(rollout.moves)  # (T, B, N)
     move_logits = torch.stack(
         [torch.stack([o.move_logits for o in out], 1) for out in rollout.outputs]
     )
     targets = {
-        "adv": adv, "returns": adv + values, "moves": moves,
-        "move_logp": old_log_probs(move_logits, moves),
-        "active": torch.from_numpy(np.stack(rollout.active)),
+        "weights": scale_advantages(adv, active, state, spec.a3c.advantage_norm),
+        "returns": adv + values, "moves": moves,
+        "move_logp": old_log_probs(move_logits, moves), "active": active,
     }  # fmt: skip
     if rollout.outputs[0][0].message_logits is not None:
         symbols = torch.stack(
@@ -164,7 +167,7 @@ def ppo_rollout(
         rollout = collect(local, env, state, cfg.t_max)
         last = team_step(local, state.obs, state.hidden, state.sent, spec.env.size,
                          arrived=state.arrived)  # fmt: skip
-    targets = rollout_targets(rollout, last, spec)
+    targets = rollout_targets(rollout, last, state, spec)
     rng = np.random.default_rng(int(torch.randint(0, 2**31, ()).item()))
     info: dict[str, float] = {}
     for _ in range(cfg.epochs):

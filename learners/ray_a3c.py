@@ -369,6 +369,11 @@ def train(
     with the learner after every applied gradient (a hook for tests: it can kill an
     actor, ``learner.actors[rank]``).
     """
+    if spec.a3c.algorithm != "a3c":
+        raise ValueError(
+            f"algorithm={spec.a3c.algorithm!r} runs on the local trainer only: the Ray actors "
+            "return one gradient per rollout (A3C); use trainer 'local' for PPO"
+        )
     started = connect(options)
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -396,6 +401,8 @@ def learn(
     per_task = cfg.t_max * cfg.envs_per_worker
 
     def budget_left() -> bool:  # tasks in flight count: no rollout past the budget
+        if cfg.minutes is not None and base_wall + time.monotonic() - start >= cfg.minutes * 60:
+            return False
         return c.step + learner.in_flight() * per_task < cfg.total_steps
 
     bar = tqdm(total=cfg.total_steps, initial=c.step, unit="step", disable=quiet, desc="a3c-ray")
@@ -430,6 +437,7 @@ def learn(
             a3c.save(state)
             last_ckpt = time.monotonic()
     bar.close()
+    c.wall_seconds = base_wall + time.monotonic() - start
     if row.get("step") != c.step:
         row = a3c.record_evaluation(state, writer, None)
     a3c.save(state)

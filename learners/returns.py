@@ -86,6 +86,38 @@ def normalize(x: Tensor, mask: Tensor | None = None, eps: float = 1e-8) -> Tenso
     return (x - mean) / (var.sqrt() + eps)
 
 
+class RunningScale:
+    """Divides advantages by a running RMS over rollouts (per trailing index).
+
+    Per-rollout normalisation rescales every rollout to unit size, including the many
+    rollouts of a long-episode task that hold no reward at all: their advantages are
+    the critic's noise, blown up to the size of a real signal. On the paper setting
+    (1024-step episodes, ~0.7 episode ends per 512-sample rollout) the move policy's
+    entropy did not move in 500k steps that way. A running RMS keeps quiet rollouts
+    quiet and still makes the step size independent of the reward scale.
+
+    Args:
+        decay: EMA factor of the second moment per rollout (bias-corrected like Adam's).
+    """
+
+    def __init__(self, decay: float = 0.99, eps: float = 1e-8):
+        if not 0.0 <= decay < 1.0:
+            raise ValueError(f"decay={decay!r} is invalid: expected a value in [0, 1)")
+        self.decay, self.eps = decay, eps
+        self.second_moment: Tensor | None = None
+        self.count = 0
+
+    def __call__(self, adv: Tensor) -> Tensor:
+        """(T, B, ...) advantages → the same divided by the running RMS of each (...) index."""
+        square = adv.detach().square().mean(dim=(0, 1))
+        if self.second_moment is None:
+            self.second_moment = torch.zeros_like(square)
+        self.second_moment = self.decay * self.second_moment + (1 - self.decay) * square
+        self.count += 1
+        rms = (self.second_moment / (1 - self.decay**self.count)).sqrt()
+        return adv / (rms + self.eps)
+
+
 def advantages(returns: Tensor, values: Tensor) -> Tensor:
     """A_t = R_t - V(s_t), detached: the actor's weight, not a path into the critic."""
     return (returns - values).detach()

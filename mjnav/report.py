@@ -107,7 +107,18 @@ def curve_stats(
     return np.array(steps), mean, ci
 
 
-def plot_curves(curves: dict, metric: str, path: Path, title: str) -> bool:
+X_LABELS = {
+    "step": "training steps (decision steps over all env copies)",
+    "wall_seconds": "training wall time (s)",
+}
+
+
+def plot_curves(
+    curves: dict, metric: str, path: Path, title: str, x: str = "step",
+    baselines: dict[str, float] | None = None,
+) -> bool:  # fmt: skip
+    """Each variant's curve of ``metric`` against ``x`` (a metrics.csv column), baselines
+    (name → value) as horizontal lines."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -121,6 +132,9 @@ def plot_curves(curves: dict, metric: str, path: Path, title: str) -> bool:
         steps, mean, ci = curve_stats(per_seed, metric)
         if steps.size == 0:
             continue
+        if x != "step":  # the mean over seeds of x at each common step
+            steps = np.array([np.mean([next(r.get(x, math.nan) for r in rows if r["step"] == s)
+                                       for rows in per_seed.values()]) for s in steps])  # fmt: skip
         ax.plot(
             steps,
             mean,
@@ -130,8 +144,11 @@ def plot_curves(curves: dict, metric: str, path: Path, title: str) -> bool:
         )
         ax.fill_between(steps, mean - ci, mean + ci, alpha=0.2)
         drawn = True
+    for k, (name, value) in enumerate((baselines or {}).items()):
+        if drawn and not math.isnan(value):
+            ax.axhline(value, color=f"C{k + 3}", linestyle="--", linewidth=1, label=name)
     if drawn:
-        ax.set_xlabel("training steps (decision steps over all env copies)")
+        ax.set_xlabel(X_LABELS.get(x, x))
         ax.set_ylabel(metric.replace("_", " "))
         ax.set_title(title)
         ax.grid(alpha=0.3)
@@ -191,9 +208,7 @@ def write_report(
     if curves:
         lines += ["## Training curves (periodic evaluations)", ""]
         for metric in curves_metrics:
-            png = run_dir / "plots" / f"curve_{metric}.png"
-            if plot_curves(curves, metric, png, f"{metric.replace('_', ' ')} vs training steps"):
-                lines += [f"![{metric}](plots/{png.name})", ""]
+            lines += _curve_plots(run_dir, curves, metric, baseline_values(evals, metric))
         lines += _final_table(curves)
     for name, per_variant in evals.items():
         lines += [f"## Evaluation `{name}`", ""]
@@ -211,6 +226,32 @@ def write_report(
     path = run_dir / "report.md"
     path.write_text("\n".join(lines).replace("\n\n\n", "\n\n") + "\n")
     return path
+
+
+def baseline_values(evals: dict, metric: str) -> dict[str, float]:
+    """Baselines (variants ``baseline-<name>``) of the first evaluation that has them."""
+    for per_variant in evals.values():
+        found = {v.removeprefix("baseline-"): across_seeds(list(seeds.values()), metric)[0]
+                 for v, seeds in per_variant.items() if v.startswith("baseline-")}  # fmt: skip
+        if found:
+            return found
+    return {}
+
+
+def _curve_plots(run_dir: Path, curves: dict, metric: str, baselines: dict) -> list[str]:
+    lines = []
+    name = metric.replace("_", " ")
+    for x, suffix, against in (
+        ("step", "", "training steps"),
+        ("wall_seconds", "_time", "wall time"),
+    ):
+        png = run_dir / "plots" / f"curve_{metric}{suffix}.png"
+        if plot_curves(curves, metric, png, f"{name} vs {against}", x, baselines):
+            lines += [f"![{metric} vs {against}](plots/{png.name})", ""]
+    if baselines and lines:
+        lines += ["Dashed lines: baselines on the evaluation's episodes (" +
+                  ", ".join(f"{k} {v:.3f}" for k, v in baselines.items()) + ").", ""]  # fmt: skip
+    return lines
 
 
 def _cpus() -> int:

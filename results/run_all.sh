@@ -12,18 +12,15 @@ copy() {  # copy a run's report and plots (not checkpoints or videos) into resul
   cp "runs/$1/report.md" "results/$2/report.md"
   cp runs/"$1"/plots/*.png "results/$2/plots/" 2>/dev/null || true
 }
-mjnav run quickstart --quiet && copy quickstart quickstart
+# Issue 9: the quickstart (2.5 minutes of training) with its video, and the learning
+# target on the paper's setting and pipeline (30 minutes of training).
+mjnav run quickstart --quiet && copy quickstart quickstart \
+  && mkdir -p results/quickstart/videos && cp runs/quickstart/videos/*.mp4 results/quickstart/videos/
+mjnav run learning_target --quiet && copy learning_target learning_target
+# The reduced runs of issue 4 (before the learning recipe of issue 9).
 mjnav run sim2grid --quiet && copy sim2grid sim2grid
 mjnav run paper_fig2_abstraction $R --episodes 200 && copy paper_fig2_abstraction paper_fig2_abstraction
 mjnav run paper_fig3_generalization $R --episodes 300 --out runs/paper_fig2_abstraction \
   && copy paper_fig2_abstraction paper_fig3_generalization
 mjnav run paper_fig4_relations $S --total-steps 40000 --episodes 200 && copy paper_fig4_relations paper_fig4_relations
 mjnav run paper_fig5_comm $S --total-steps 40000 --episodes 200 && copy paper_fig5_comm paper_fig5_comm
-# Issue 4's learning target, on the paper's setting (15×15, density 0.15, 2 agents, 7×7
-# view, 1024 steps, MLP abstractor, 6-bit messages, lr 1e-4), for the time we had.
-mjnav train paper_fig2_abstraction --variant mlp --total-steps 60000 --quiet \
-  --out runs/learning_target/mlp/seed_0
-mjnav eval --run runs/learning_target/mlp/seed_0 --density 0.25 --episodes 30 \
-  --json runs/learning_target/mlp/seed_0/eval/density_0.25.json
-mjnav report runs/learning_target --title "Learning target: the paper's setting"
-copy learning_target learning_target

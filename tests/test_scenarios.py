@@ -47,6 +47,7 @@ policy = { abstractor = "mlp" }
 [[eval]]
 name = "grid"
 episodes = 2
+baselines = ["random"]
 
 [[eval]]
 name = "mujoco_oracle"
@@ -138,6 +139,9 @@ def test_run_writes_every_phase(tiny_run):
     assert list((out / "videos").glob("*.mp4"))
     report = (out / "report.md").read_text()
     assert "## Evaluation `grid`" in report and "Sim-to-grid transfer" in report
+    baseline = json.loads((out / "baseline-random" / "seed_0" / "eval" / "grid.json").read_text())
+    assert baseline["metrics"]["team_success"]["n"] == 2 and baseline["seed"] == grid["seed"]
+    assert "| baseline-random | 1 |" in report
     for png in ("curve_reward.png", "curve_timeout.png", "bars_grid.png"):
         assert (out / "plots" / png).stat().st_size > 1000
 
@@ -147,7 +151,7 @@ def test_rerun_skips_what_is_done(tiny_run, capsys):
     before = {p: p.stat().st_mtime_ns for p in out.rglob("*.json") if "eval" in p.parts}
     assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
     log = capsys.readouterr().out
-    assert log.count("done, skipped") == 2 * (1 + 2) + 1  # train + two evals per variant, video
+    assert log.count("done, skipped") == 2 * (1 + 2) + 1 + 1  # train + two evals per variant, baseline, video
     assert before == {p: p.stat().st_mtime_ns for p in before}
 
 
@@ -239,6 +243,22 @@ def test_train_command(tmp_path, capsys):
     assert (out / "checkpoint.pt").exists() and (out / "config.json").exists()
     assert main(["train", str(path), "--variant", "nope"]) == 2
     assert Path(out / "metrics.csv").exists()
+
+
+def test_train_stops_on_its_wall_clock_budget(tmp_path, capsys):
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY)
+    out = tmp_path / "timed"
+    args = ["train", str(path), "--variant", "none", "--total-steps", "100000000",
+            "--minutes", "0.05", "--out", str(out), "--quiet"]  # fmt: skip
+    assert main(args) == 0
+    rows = (out / "metrics.csv").read_text().splitlines()
+    header, last = rows[0].split(","), rows[-1].split(",")
+    seconds = float(last[header.index("wall_seconds")])
+    assert 2.0 <= seconds < 60.0  # stopped on time (3 s), far before the step budget
+    assert int(last[header.index("step")]) < 100_000_000
+    assert main(["train", str(path), "--minutes", "-1", "--out", str(out)]) == 2
+    assert "--minutes must be positive" in capsys.readouterr().err
 
 
 def test_overrides_replace_base_values_and_are_checked(tmp_path):

@@ -11,15 +11,17 @@ NAME = "bench"
 HELP = (
     "Print throughput figures: 'grid' (PettingZoo env, batch at B=1/64/1024, MiniGrid "
     "beside), 'physics' (MuJoCo decision steps/s beside the bare loop and Memory Maze), "
-    "'rgcn' (dense R-GCN against PyG's RGCNConv), 'baselines' (1,000-episode calibration)."
+    "'rgcn' (dense R-GCN against PyG's RGCNConv), 'baselines' (1,000-episode calibration), "
+    "'train' (agent-steps/s of the whole training loop beside env-only and forward-only)."
 )
 
-TARGETS = ("grid", "physics", "rgcn", "baselines")
+TARGETS = ("grid", "physics", "rgcn", "baselines", "train")
 #: Benchmarks that live as scripts in the repository's benchmarks/ folder.
 SCRIPTS = {
     "physics": "bench_physics.py",
     "rgcn": "bench_rgcn.py",
     "baselines": "bench_baselines.py",
+    "train": "bench_train.py",
 }
 
 
@@ -30,7 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "script_args",
         nargs=argparse.REMAINDER,
-        help="physics/rgcn/baselines: arguments passed on to the script",
+        help="physics/rgcn/baselines/train: arguments passed on to the script",
     )
 
 

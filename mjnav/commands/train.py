@@ -10,8 +10,8 @@ from mjnav.errors import UserError
 
 NAME = "train"
 HELP = (
-    "Train one variant and seed of a scenario file with A3C; a run directory that holds a "
-    "checkpoint resumes from it."
+    "Train one variant and seed of a scenario file with A3C (or PPO: --set "
+    "train.algorithm=ppo); a run directory that holds a checkpoint resumes from it."
 )
 
 
@@ -21,6 +21,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, help="training seed (default: the scenario's first)")
     parser.add_argument("--out", help="run directory (default: runs/SCENARIO/VARIANT/seed_SEED)")
     parser.add_argument("--total-steps", type=int, help="override [train] total_steps")
+    parser.add_argument(
+        "--minutes",
+        type=float,
+        help="wall-clock budget in minutes, resumed runs included (override [train] minutes); "
+        "training stops at whichever of this and --total-steps comes first",
+    )
     parser.add_argument("--workers", type=int, help="override [train] workers")
     parser.add_argument(
         "--trainer",
@@ -62,12 +68,17 @@ def run(args: argparse.Namespace) -> int:
             if value < 1:
                 raise UserError(f"--{key.replace('_', '-')} must be at least 1, got {value}")
             tables["train"][key] = value
+    if args.minutes is not None:
+        if not args.minutes > 0:
+            raise UserError(f"--minutes must be positive, got {args.minutes}")
+        tables["train"]["minutes"] = args.minutes
     spec = train_spec(tables, seed=seed, backend=args.backend or scenario.header.backend)
     out = Path(args.out or Path("runs") / scenario.name / variant.name / f"seed_{seed}")
     trainer = args.trainer or scenario.header.trainer
     row = run_training(spec, out, args.quiet, trainer, ray_options(args, trainer))
     print(
-        f"trained {scenario.name}/{variant.name} seed {seed} in {out}: step {row['step']:,}, "
+        f"trained {scenario.name}/{variant.name} seed {seed} in {out}: step {row['step']:,} "
+        f"({row['wall_seconds']:.0f} s), "
         f"team success {row['team_success']:.3f}, SPL {row['spl']:.3f}, "
         f"reward {row['reward']:.3f}, timeout {row['timeout']:.3f}"
     )

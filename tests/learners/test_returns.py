@@ -92,3 +92,16 @@ def test_masked_actor_loss_ignores_inactive_steps():
     loss = actor_critic_loss(logits, actions, torch.zeros(2, 1), torch.zeros(2, 1), weights, active)
     loss.policy.backward()
     assert logits.grad[1].abs().sum() == 0 and logits.grad[0].abs().sum() > 0
+
+
+def test_running_scale_keeps_quiet_rollouts_quiet():
+    from learners.returns import RunningScale
+
+    scale = RunningScale(decay=0.9)
+    loud = torch.full((4, 8, 2), 10.0)
+    first = scale(loud)
+    assert torch.allclose(first, torch.ones_like(first))  # bias-corrected: unit size at once
+    quiet = scale(torch.full((4, 8, 2), 0.01))
+    assert quiet.abs().max() < 0.01  # per-rollout normalisation would blow this up to 1
+    with pytest.raises(ValueError, match="decay"):
+        RunningScale(decay=1.0)
