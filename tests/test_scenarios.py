@@ -151,7 +151,8 @@ def test_rerun_skips_what_is_done(tiny_run, capsys):
     before = {p: p.stat().st_mtime_ns for p in out.rglob("*.json") if "eval" in p.parts}
     assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
     log = capsys.readouterr().out
-    assert log.count("done, skipped") == 2 * (1 + 2) + 1 + 1  # train + two evals per variant, baseline, video
+    # train + two evals per variant, the baseline's eval, the video
+    assert log.count("done, skipped") == 2 * (1 + 2) + 1 + 1
     assert before == {p: p.stat().st_mtime_ns for p in before}
 
 
