@@ -1,4 +1,4 @@
-"""One A3C worker process: n-step rollouts on a few env copies, asynchronous updates.
+"""One A3C worker process: t_max-step rollouts on its env copies, asynchronous updates.
 
 Each worker copies the shared models, runs ``t_max`` decision steps on its own
 ``mjnav.batch.BatchGridWorld`` (``envs_per_worker`` copies), computes the loss of every

@@ -6,7 +6,8 @@ Stages of one agent's perception (``learners.policy.GraphEncoder`` runs them)::
           ─► R-GCN encoder, 8 layers  ─► node states H (N, d)            [learners.rgcn]
           ─► abstractor(H, A, X)      ─► nodes Z, kept adjacency A', node mask, loss
           ─► R-GCN on (Z, A'), ``post_layers`` (default 1)
-          ─► readout: [Z'_self ‖ mean of Z' over the masked nodes] ─► policy heads
+          ─► readout: every node of Z' in view order, removed nodes zeroed
+              (``readout = "pool"``: [Z'_self ‖ mean over the kept nodes]) ─► policy
 
 The abstractor sits after the encoder because the paper scores edges "based on the
 aggregated graph processed through the R-GCN": by then every node state already holds

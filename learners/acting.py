@@ -35,7 +35,7 @@ def team_step(
     Args:
         policies: one per agent.
         obs: the batch backend's observations, agent-major inside each copy.
-        hidden: per agent GRU state (B, core) or None.
+        hidden: per agent recurrent state (B, networks·core) or None.
         sent_bits: per agent (B, bits) bits sent on the previous step, zeroed for copies
             that started a new episode; None on the first step (then ``obs.messages``,
             all zeros, is read as is).

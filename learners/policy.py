@@ -10,10 +10,11 @@ Each agent owns one ``AgentPolicy`` (independent parameters, as in the paper)::
 
 The paper uses "two separate network policies for the physical and communication
 actions"; here they are separate from the torso on (``separate_networks``, the
-default) and share the agent's perception: the R-GCN stack is 80–90% of the compute
-of a step, so a second copy of it would halve the training rate for a network that
-reads the same view. ``separate_networks=False`` gives one torso and GRU with two
-heads.
+default) and share the agent's perception: the R-GCN stack is most of a step's
+compute (with the flat encoder instead, training ran 6× faster than with 8 R-GCN
+layers and no abstraction), so a second copy would nearly halve the training rate for
+a network that reads the same view. ``separate_networks=False`` gives one torso and
+GRU with two heads.
 
 The GRU core is on by default: a 7×7 view of a 15×15 maze does not show the goal most
 of the time, and an agent without memory cannot explore systematically (the frontier

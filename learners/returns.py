@@ -1,4 +1,4 @@
-"""Small algorithm kernels of A3C: n-step returns, advantages and the actor-critic loss.
+"""Small algorithm kernels of A3C: n-step returns, GAE, advantage scaling, the actor-critic loss.
 
 Time-major tensors: (T, B) for a rollout of T steps over B env copies.
 """
