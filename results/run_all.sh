@@ -17,6 +17,9 @@ copy() {  # copy a run's report and plots (not checkpoints or videos) into resul
 mjnav run quickstart --quiet && copy quickstart quickstart \
   && mkdir -p results/quickstart/videos && cp runs/quickstart/videos/*.mp4 results/quickstart/videos/
 mjnav run learning_target --quiet && copy learning_target learning_target
+mjnav run learning_target --set policy.encoder=flat --set policy.abstractor=none \
+  --set train.minutes=10 --set train.eval_every=2000000 --out runs/learning_target_flat --quiet \
+  && copy learning_target_flat learning_target_flat
 # The reduced runs of issue 4 (before the learning recipe of issue 9).
 mjnav run sim2grid --quiet && copy sim2grid sim2grid
 mjnav run paper_fig2_abstraction $R --episodes 200 && copy paper_fig2_abstraction paper_fig2_abstraction
