@@ -336,16 +336,16 @@ def run_worker(
     torch.set_num_threads(1)
     env, local, state = start_worker(spec, seed)
     parent = mp.parent_process()
+
+    def step() -> float:  # apply local's gradients, then act with the shared weights
+        norm = apply_gradients(local, optimizer, spec.a3c.max_grad_norm)
+        local.load_state_dict(shared.state_dict())
+        return norm
+
+    local.load_state_dict(shared.state_dict())
     while not stop.value and steps.value < spec.a3c.total_steps:
         if parent is not None and not parent.is_alive():
             break  # the trainer was killed: do not train on as an orphan
-        local.load_state_dict(shared.state_dict())
-
-        def step() -> float:
-            norm = apply_gradients(local, optimizer, spec.a3c.max_grad_norm)
-            local.load_state_dict(shared.state_dict())
-            return norm
-
         rollout, losses, updates = train_on_rollout(local, env, state, spec, step)
         taken = spec.a3c.t_max * env.num_envs
         payload = {"steps": taken, "updates": updates, "episodes": rollout.episodes,

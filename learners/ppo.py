@@ -38,6 +38,7 @@ from learners.a3c_worker import (
 )
 from learners.acting import team_step
 from learners.policy import PolicyOutput
+from learners.returns import masked_mean
 from mjnav.batch import BatchGridWorld
 
 
@@ -71,11 +72,7 @@ def clipped_surrogate(
     ratio = (taken - old_log_probs).exp()
     surrogate = torch.minimum(ratio * weights, ratio.clamp(1 - clip, 1 + clip) * weights)
     entropy = -(log_probs.exp() * log_probs).sum(-1)
-    if active is None:
-        return -surrogate.mean(), entropy.mean()
-    w = active.float()
-    count = w.sum().clamp_min(1.0)
-    return -(surrogate * w).sum() / count, (entropy * w).sum() / count
+    return -masked_mean(surrogate, active), masked_mean(entropy, active)
 
 
 def old_log_probs(logits: Tensor, actions: Tensor) -> Tensor:

@@ -138,7 +138,8 @@ class ActorCriticLoss:
         return self.policy + value_coef * self.value - entropy_coef * self.entropy
 
 
-def _masked_mean(x: Tensor, mask: Tensor | None) -> Tensor:
+def masked_mean(x: Tensor, mask: Tensor | None) -> Tensor:
+    """Mean of ``x`` over the entries where ``mask`` is 1 (all when None)."""
     if mask is None:
         return x.mean()
     weight = mask.to(x.dtype)
@@ -165,7 +166,7 @@ def actor_critic_loss(
     entropy = -(log_probs.exp() * log_probs).sum(-1)
     weights = advantages(returns, values) if weights is None else weights.detach()
     return ActorCriticLoss(
-        policy=-_masked_mean(taken * weights, active),
+        policy=-masked_mean(taken * weights, active),
         value=0.5 * (returns - values).square().mean(),
-        entropy=_masked_mean(entropy, active),
+        entropy=masked_mean(entropy, active),
     )
