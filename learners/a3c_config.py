@@ -73,6 +73,12 @@ class A3CConfig:
     """Weight of both critics' squared-error loss."""
     abstraction_coef: float = 1e-3
     """Weight of the graph abstractor's loss (Σ_r ‖A_r‖_F or the RGAE reconstruction)."""
+    abstraction_warmup: int = 0
+    """Decision steps (all workers) before the abstraction loss applies; its weight then
+    ramps linearly to ``abstraction_coef`` over as many steps again (``abstraction_weight``).
+    Under Adam a consistent penalty moves its parameters at ~lr per update whatever its
+    coefficient; before the policy has learnt anything, the Frobenius penalty was the
+    only consistent gradient on the MLP's keep scores and emptied the graph (issue 9)."""
     max_grad_norm: float = 40.0
     """Clip each worker's gradient to this global L2 norm."""
     eval_every: int = 50_000
@@ -91,6 +97,10 @@ class A3CConfig:
     """A live worker that reports nothing for this long counts as hung."""
 
     def __post_init__(self) -> None:
+        if self.abstraction_warmup < 0:
+            raise ValueError(
+                f"abstraction_warmup={self.abstraction_warmup!r} is invalid: expected ≥ 0"
+            )
         positive = ("workers", "envs_per_worker", "total_steps", "t_max", "eval_every",
                     "eval_episodes", "epochs", "minibatches")  # fmt: skip
         for name in positive:
@@ -189,3 +199,11 @@ def _dataclass_from(cls: type, values: dict[str, Any]) -> Any:
     known = {f.name for f in dataclasses.fields(cls)}
     tuples = {k: tuple(v) for k, v in values.items() if k in known and isinstance(v, list)}
     return from_dict(cls, {**values, **tuples})
+
+
+def abstraction_weight(config: A3CConfig, step: int) -> float:
+    """The abstraction loss's weight after ``step`` decision steps (see ``abstraction_warmup``)."""
+    warmup = config.abstraction_warmup
+    if warmup == 0:
+        return config.abstraction_coef
+    return config.abstraction_coef * min(1.0, max(0.0, (step - warmup) / warmup))

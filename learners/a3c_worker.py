@@ -38,7 +38,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from learners.a3c_config import TrainSpec
+from learners.a3c_config import TrainSpec, abstraction_weight
 from learners.acting import team_step
 from learners.env_batch import make_batch_env
 from learners.evaluate import spl
@@ -83,6 +83,9 @@ class WorkerState:
     """bool (B, N) agents waiting on the goal in the current episodes."""
     scale: RunningScale = field(default_factory=RunningScale)
     """Running RMS of the advantages (``advantage_norm = "running"``)."""
+    global_step: int = 0
+    """Decision steps of the whole run so far (set by the worker; drives the
+    abstraction warm-up)."""
 
     def detach(self) -> None:
         """Cut the graph at the rollout boundary (truncated backpropagation)."""
@@ -224,6 +227,7 @@ def rollout_loss(
     returns = adv + values.detach()
     active = torch.from_numpy(np.stack(rollout.active))  # (T, B, N)
     scaled = scale_advantages(adv, active, state, cfg.advantage_norm)
+    abstraction_coef = abstraction_weight(cfg, state.global_step)
     total = torch.zeros(())
     info: dict[str, float] = {}
     for i in range(len(policies)):
@@ -235,7 +239,7 @@ def rollout_loss(
             weights, active[..., i],
         )  # fmt: skip
         abstraction = stack(steps, "abstraction_loss").mean()
-        loss = move.total(cfg.value_coef, cfg.entropy_coef) + cfg.abstraction_coef * abstraction
+        loss = move.total(cfg.value_coef, cfg.entropy_coef) + abstraction_coef * abstraction
         info |= {f"agent{i}_policy": move.policy.item(), f"agent{i}_value": move.value.item(),
                  f"agent{i}_entropy": move.entropy.item(),
                  f"agent{i}_abstraction": abstraction.item()}  # fmt: skip
@@ -346,6 +350,7 @@ def run_worker(
     while not stop.value and steps.value < spec.a3c.total_steps:
         if parent is not None and not parent.is_alive():
             break  # the trainer was killed: do not train on as an orphan
+        state.global_step = int(steps.value)
         rollout, losses, updates = train_on_rollout(local, env, state, spec, step)
         taken = spec.a3c.t_max * env.num_envs
         payload = {"steps": taken, "updates": updates, "episodes": rollout.episodes,

@@ -50,18 +50,51 @@ from learners.rgcn import RGCN
 
 
 @dataclass(frozen=True)
+class KeptEdges:
+    """A per-graph weighted edge list over one view adjacency's edges (all of them)."""
+
+    node: Tensor
+    """int64 (E,) the aggregating node i of each edge (``A[r, i, j]``)."""
+    neighbour: Tensor
+    """int64 (E,) the node j it aggregates from."""
+    relation: Tensor
+    """int64 (E,) the relation r."""
+    weight: Tensor
+    """(batch, E) the kept mask (0/1 forward, straight-through gradients)."""
+    num_nodes: int
+    num_relations: int
+
+    def dense(self) -> Tensor:
+        """The same graph as dense adjacency (batch, R, N, N)."""
+        n, r = self.num_nodes, self.num_relations
+        flat = (self.node * n + self.neighbour) * r + self.relation
+        dense = self.weight.new_zeros(self.weight.shape[0], n * n * r)
+        dense = dense.index_copy(1, flat, self.weight)
+        return dense.view(-1, n, n, r).movedim(-1, 1)
+
+
+@dataclass(frozen=True)
 class AbstractedGraph:
-    """What an abstractor hands on: nodes, kept adjacency, readout mask and its loss."""
+    """What an abstractor hands on: nodes, kept graph, readout mask and its loss."""
 
     nodes: Tensor
     """(batch, N, d_out) node states the later stages read."""
-    adjacency: Tensor
-    """(batch, R, N, N) kept adjacency (float, may carry straight-through gradients),
-    or the shared (R, N, N) input when nothing was dropped."""
+    adjacency: Tensor | None
+    """The shared (R, N, N) input adjacency when nothing was dropped, else None (the
+    kept graph is ``edges``)."""
     node_mask: Tensor
     """(batch, N) 1.0 for nodes in the readout, 0.0 for nodes that dropped out."""
     loss: Tensor
     """Scalar abstraction loss, unweighted (the policy loss adds it with a coefficient)."""
+    edges: KeptEdges | None = None
+    """Per-graph kept edges (the MLP abstractor's output), or None."""
+
+    def dense_adjacency(self) -> Tensor:
+        """The kept graph as (batch, R, N, N), or the shared (R, N, N) input."""
+        if self.edges is not None:
+            return self.edges.dense()
+        assert self.adjacency is not None
+        return self.adjacency
 
 
 class NoAbstractor(nn.Module):
@@ -114,6 +147,20 @@ class EdgeIndex:
     """int64 (F,) the end of each forced edge that is not the agent."""
     forced_relation: Tensor
     """int64 (F,) relation of each forced edge."""
+    forced_source: Tensor
+    """int64 (F,) node i of each forced edge."""
+    forced_target: Tensor
+    """int64 (F,) node j of each forced edge."""
+    pair_source: Tensor
+    """int64 (P,) node i of each distinct (i, j) pair among the scored edges."""
+    pair_target: Tensor
+    """int64 (P,) node j of each pair."""
+    scored_pair: Tensor
+    """int64 (E,) the pair of each scored edge."""
+    scored_score: Tensor
+    """int64 (E,) index of each scored edge in the flat (P, R) per-pair scores."""
+    scored_degree: Tensor
+    """float (N,) scored edges at each node, either end (at least 1)."""
 
 
 _EDGE_CACHE: dict[tuple[int, tuple[int, ...], int], tuple[Tensor, EdgeIndex]] = {}
@@ -130,12 +177,20 @@ def edge_index(adjacency: Tensor) -> EdgeIndex:
     flat = (i * n + j) * relations + r
     touches = (i == n // 2) | (j == n // 2)
     other = torch.where(i == n // 2, j, i)
-    edges = EdgeIndex(flat[~touches], i[~touches], j[~touches], r[~touches], flat[touches],
-                      other[touches], r[touches])  # fmt: skip
+    si, sj = i[~touches], j[~touches]
+    pairs, scored_pair = torch.unique(si * n + sj, return_inverse=True)
+    edges = EdgeIndex(flat[~touches], si, sj, r[~touches], flat[touches], other[touches],
+                      r[touches], i[touches], j[touches], pairs // n, pairs % n,
+                      scored_pair, scored_pair * relations + r[~touches],
+                      torch.bincount(torch.cat([si, sj]), minlength=n).clamp_min(1).float())  # fmt: skip
     if len(_EDGE_CACHE) > 64:
         _EDGE_CACHE.clear()
     _EDGE_CACHE[key] = (adjacency, edges)
     return edges
+
+
+KEEP_BIAS = 2.0
+"""Initial keep score of every edge of the MLP abstractor."""
 
 
 class MLPAbstractor(nn.Module):
@@ -143,10 +198,13 @@ class MLPAbstractor(nn.Module):
 
     The scoring MLP reads [h_i, h_j, h_self] through one hidden layer shared by all
     relations, and its output layer has one unit per relation (the relation's one-hot
-    entering at the last layer): scores for all (i, j, r) come out dense, (batch, N, N,
-    R), from broadcast sums, without gathering the ~5,300 edges of an ``all14`` view one by
-    one. The gathered form cost 3 ms per view at batch 32 and was 70% of a training step;
-    the dense one is a few broadcast adds and one (batch·N², hidden) × (hidden, R) matmul.
+    entering at the last layer): the hidden layer is computed once per node pair that
+    has a scored edge (2,256 pairs in an ``all14`` 7×7 view), its output gives all R
+    scores of the pair, and the ~5,000 scored edges pick theirs. Nothing of size
+    (batch, N, N, R) is formed: the kept graph goes on as a weighted edge list
+    (``KeptEdges``) that the next R-GCN layer aggregates over directly
+    (``learners.rgcn.RGCNLayer.propagate_edges``). The dense form (scores for every
+    (i, j, r), a dense masked adjacency) cost 17 ms of a 38 ms policy step at batch 32.
 
     Node removal: the edges touching the agent's own node are always kept (the paper:
     "so that the agent can determine his next step"), but they do not keep a node alive
@@ -176,12 +234,20 @@ class MLPAbstractor(nn.Module):
         self.source = nn.Linear(channels, hidden, bias=False)
         self.own = nn.Linear(channels, hidden, bias=False)
         self.out = nn.Linear(hidden, num_relations)
+        # Start by keeping most edges (P(keep) = sigmoid(2) ≈ 0.88): with scores near 0
+        # every view lost half its edges at random, and the Frobenius penalty, the only
+        # consistent gradient early in training, then emptied the graph (issue 9).
+        nn.init.constant_(self.out.bias, KEEP_BIAS)
 
-    def edge_scores(self, h: Tensor) -> Tensor:
-        """Keep logits of every (i, j, r) for every graph, relation-last: (batch, N, N, R)."""
+    def edge_scores(self, h: Tensor, edges: EdgeIndex) -> Tensor:
+        """Keep logits (batch, E) of the scored edges of ``edges``, in their order."""
         own = self.own(h[:, h.shape[1] // 2])[:, None]  # (batch, 1, hidden)
-        pre = (self.target(h) + own)[:, :, None] + self.source(h)[:, None, :]  # (b, N, N, hid)
-        return self.out(torch.relu(pre))
+        target, source = self.target(h) + own, self.source(h)
+        # index_select, not x[:, index]: its backward is an index_add, not a sorting
+        # index_put (which was 20% of a training step).
+        pre = target.index_select(1, edges.pair_source) + source.index_select(1, edges.pair_target)
+        per_pair = self.out(torch.relu(pre))  # (batch, P, R)
+        return per_pair.flatten(1).index_select(1, edges.scored_score)
 
     def keep_mask(self, scores: Tensor, generator: torch.Generator | None) -> Tensor:
         """Hard 0/1 keep decisions with straight-through gradients, shaped like ``scores``."""
@@ -204,24 +270,34 @@ class MLPAbstractor(nn.Module):
             )
         edges = edge_index(adjacency)
         # Only the scored edges (not touching the agent) are sampled: ~16% of (R, N, N).
-        scores = self.edge_scores(h).flatten(1)[:, edges.scored]  # (batch, E)
+        scores = self.edge_scores(h, edges)  # (batch, E)
         keep = self.keep_mask(scores, generator)
-        degree = h.new_zeros(batch, n)
-        degree.index_add_(1, edges.source, keep.detach()).index_add_(1, edges.target, keep.detach())
-        alive = degree > 0
-        alive[:, n // 2] = True  # the agent's own node is never removed
-        node_mask = alive.to(h.dtype)
-        keep = keep * node_mask[:, edges.source] * node_mask[:, edges.target]
-        forced = node_mask[:, edges.forced_other]  # an agent edge lives while its other end does
-        dense = h.new_zeros(batch, n * n * self.num_relations)
-        dense.index_copy_(1, edges.scored, keep).index_copy_(1, edges.forced, forced)
-        kept = dense.view(batch, n, n, self.num_relations).movedim(-1, 1)  # (batch, R, N, N)
-        # Σ_r ‖A'_r‖_F from the edges alone (the dense tensor is 6× larger).
+        # A node lives while one of its scored edges is kept (hard 0/1 forward); its
+        # gradient is straight-through the mean keep of its scored edges, so the
+        # policy's gradient on a node's presence (through the readout and the
+        # messages) reaches its edges' scores.
+        ends = torch.cat([edges.source, edges.target])
+        kept_ends = h.new_zeros(batch, n).index_add(1, ends, torch.cat([keep, keep], 1))
+        mean_keep = kept_ends / edges.scored_degree
+        alive = (kept_ends.detach() > 0).to(h.dtype)
+        alive[:, n // 2] = 1.0  # the agent's own node is never removed
+        node_mask = alive + (mean_keep - mean_keep.detach())  # exactly 0/1 forward
+        ends = node_mask.index_select(1, edges.source) * node_mask.index_select(1, edges.target)
+        keep = keep * ends
+        # an agent edge lives while its other end does
+        forced = node_mask.index_select(1, edges.forced_other)
+        # Σ_r ‖A'_r‖_F from the edges alone.
         squares = h.new_zeros(batch, self.num_relations)
         squares.index_add_(1, edges.scored_relation, keep.square())
         squares.index_add_(1, edges.forced_relation, forced.square())
         loss = (squares + 1e-12).sqrt().sum(-1).mean()
-        return AbstractedGraph(h, kept, node_mask, loss)
+        kept = KeptEdges(
+            torch.cat([edges.source, edges.forced_source]),
+            torch.cat([edges.target, edges.forced_target]),
+            torch.cat([edges.scored_relation, edges.forced_relation]),
+            torch.cat([keep, forced], dim=1), n, self.num_relations,
+        )  # fmt: skip
+        return AbstractedGraph(h, None, node_mask, loss, kept)
 
     def extra_repr(self) -> str:
         return f"channels={self.out_channels}, num_relations={self.num_relations}, tau={self.tau}"

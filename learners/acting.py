@@ -9,6 +9,7 @@ training a receiver's loss reaches the sender's message head.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from typing import Any
 
@@ -16,7 +17,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from learners.observations import observation_tensors
+from learners.observations import ObservationBatch, observation_tensors
 from learners.policy import AgentPolicy, PolicyOutput, relay, sample_moves
 from mjnav.batch import BatchObs
 
@@ -46,8 +47,8 @@ def team_step(
     if obs.messages is not None and sent_bits is not None:
         received = torch.from_numpy(obs.messages).float().transpose(0, 1)  # (N, B, N-1, bits)
         relayed = list(relay(sent_bits, received))
-    outputs = []
-    for i, policy in enumerate(policies):
+    batches = []
+    for i in range(len(policies)):
         agent_obs: dict[str, np.ndarray] = {"tiles": obs.tiles[:, i]}
         if obs.messages is not None:
             agent_obs["messages"] = obs.messages[:, i]
@@ -56,8 +57,36 @@ def team_step(
         if arrived is not None:
             agent_obs["arrived"] = arrived[:, i]
         batch = observation_tensors(agent_obs, size)
-        outputs.append(policy(batch, hidden[i], messages=relayed[i], generator=generator))
-    return outputs
+        agent = torch.zeros(len(batch), len(policies))
+        agent[:, i] = 1.0
+        batches.append(dataclasses.replace(batch, agent=agent))
+    if len(policies) > 1 and all(p is policies[0] for p in policies):
+        return _shared_step(policies[0], batches, hidden, relayed, generator)
+    return [policy(batch, hidden[i], messages=relayed[i], generator=generator)
+            for i, (policy, batch) in enumerate(zip(policies, batches, strict=True))]  # fmt: skip
+
+
+def _cat(parts: Sequence[Tensor | None]) -> Tensor | None:
+    return None if parts[0] is None else torch.cat(list(parts))  # type: ignore[arg-type]
+
+
+def _shared_step(
+    policy: AgentPolicy, batches: list[ObservationBatch], hidden: Sequence[Tensor | None],
+    relayed: Sequence[Tensor | None], generator: torch.Generator | None,
+) -> list[PolicyOutput]:  # fmt: skip
+    """One forward of a shared policy over the whole team (agent-major), split per agent."""
+    n, size = len(batches), len(batches[0])
+    team = ObservationBatch(*(_cat([getattr(b, f.name) for b in batches])
+                              for f in dataclasses.fields(ObservationBatch)))  # fmt: skip
+    if any(h is None for h in hidden) and not all(h is None for h in hidden):
+        hidden = [policy.initial_state(size) if h is None else h for h in hidden]
+    if any(m is None for m in relayed) and not all(m is None for m in relayed):
+        raise ValueError("relayed messages must be given for every agent or for none")
+    out = policy(team, _cat(hidden), messages=_cat(relayed), generator=generator)
+    split = {f.name: getattr(out, f.name) for f in dataclasses.fields(PolicyOutput)}
+    per_agent = {k: v.chunk(n) if isinstance(v, Tensor) and v.dim() > 0 else [v] * n
+                 for k, v in split.items()}  # fmt: skip
+    return [PolicyOutput(**{k: v[i] for k, v in per_agent.items()}) for i in range(n)]
 
 
 def stack_observations(

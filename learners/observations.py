@@ -31,6 +31,8 @@ class ObservationBatch:
     """(B, 2) own (row, col) scaled to [-1, 1] by the maze size, or None if not observed."""
     arrived: Tensor | None = None
     """(B, 1) 1.0 where the agent already waits on the goal; None reads as not arrived."""
+    agent: Tensor | None = None
+    """(B, n_agents) one-hot id of the agent (read by shared-parameter policies)."""
 
     def __len__(self) -> int:
         return self.features.shape[0]

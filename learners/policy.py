@@ -94,10 +94,21 @@ class PolicyConfig:
     or ``pool`` (own node ⊕ mean over the kept nodes)."""
     residual: bool = True
     """Skip connections in the R-GCN stacks (``learners.rgcn.RGCN``)."""
+    norm: bool = False
+    """LayerNorm of the node states after every R-GCN layer (``learners.rgcn.RGCN``): for
+    deep stacks, whose residual sums otherwise grow (8 layers: mean |h| 5.9 at
+    initialisation). Off by default: with it, the 1-layer CI learning task
+    (``tests/learners/test_learning.py``) ended at team success 0.25, under the bar
+    (untrained 0.11 + 0.15) that the stack without it clears."""
     separate_networks: bool = True
     """Separate torso and GRU for the physical and the communication actions (the paper's)."""
     flat_hidden: int = 256
     """Width of the ``flat`` encoder's hidden layer."""
+    share_parameters: bool = False
+    """One network for every agent, told apart by a one-hot agent id among its inputs
+    (execution stays decentralised: each agent still acts on its own observation and
+    the messages). ``learners.acting.team_step`` then runs the whole team as one batch.
+    False gives the paper's independent per-agent networks."""
 
     def __post_init__(self) -> None:
         if self.abstractor not in ABSTRACTORS:
@@ -139,7 +150,7 @@ class GraphEncoder(nn.Module):
         r, n = adjacency.shape[0], adjacency.shape[1]
         features = N_TILE_CLASSES + 2
         self.encoder = RGCN(features, config.hidden, r, config.encoder_layers, config.num_bases,
-                            residual=config.residual)  # fmt: skip
+                            residual=config.residual, norm=config.norm)  # fmt: skip
         options = {"latent": max(1, config.hidden // 2)} if config.abstractor == "rgae" else {}
         self.abstractor = make_abstractor(config.abstractor, config.hidden, r, N_TILE_CLASSES,
                                           **options)  # fmt: skip
@@ -147,7 +158,7 @@ class GraphEncoder(nn.Module):
         self.post = None
         if config.post_layers > 0:
             self.post = RGCN(d, d, r, config.post_layers, min(config.num_bases, r),
-                             residual=config.residual)  # fmt: skip
+                             residual=config.residual, norm=config.norm)  # fmt: skip
         self.readout = config.readout
         self.out_channels = n * d if config.readout == "flat" else 2 * d
 
@@ -157,7 +168,8 @@ class GraphEncoder(nn.Module):
         """(batch, N, F) features → readout (batch, out_channels) and the abstraction loss."""
         h = self.encoder(features, self.adjacency)
         graph = self.abstractor(h, self.adjacency, features, generator)
-        z = graph.nodes if self.post is None else self.post(graph.nodes, graph.adjacency)
+        kept = graph.edges if graph.edges is not None else graph.adjacency
+        z = graph.nodes if self.post is None else self.post(graph.nodes, kept)
         mask = graph.node_mask.unsqueeze(-1)
         z = z * mask  # removed nodes carry nothing to the readout
         if self.readout == "flat":
@@ -256,6 +268,8 @@ class AgentPolicy(nn.Module):
             inputs += (config.n_agents - 1) * config.comm_bits
         if config.observe_position:
             inputs += 2
+        if config.share_parameters:
+            inputs += config.n_agents
         symbols = 2**config.comm_bits
         if config.networks == 2:
             self.trunks = nn.ModuleList([Trunk(inputs, config, [N_MOVES]),
@@ -294,6 +308,10 @@ class AgentPolicy(nn.Module):
             if obs.position is None:
                 raise ValueError("the policy observes position but the batch has none")
             parts.append(obs.position)
+        if self.config.share_parameters:
+            if obs.agent is None:
+                raise ValueError("a shared policy needs the agent id (ObservationBatch.agent)")
+            parts.append(obs.agent)
         return torch.cat(parts, dim=-1)
 
     def forward(
@@ -337,7 +355,10 @@ class AgentPolicy(nn.Module):
 
 
 def make_policies(config: PolicyConfig) -> nn.ModuleList:
-    """One independently initialised ``AgentPolicy`` per agent."""
+    """One independently initialised ``AgentPolicy`` per agent, or with
+    ``share_parameters`` the same one at every index (``parameters()`` lists it once)."""
+    if config.share_parameters:
+        return nn.ModuleList([AgentPolicy(config)] * config.n_agents)
     return nn.ModuleList(AgentPolicy(config) for _ in range(config.n_agents))
 
 

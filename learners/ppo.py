@@ -27,7 +27,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from learners.a3c_config import TrainSpec
+from learners.a3c_config import TrainSpec, abstraction_weight
 from learners.a3c_worker import (
     Rollout,
     WorkerState,
@@ -101,7 +101,7 @@ def minibatch_loss(
         value = 0.5 * (returns[..., i, 0] - values[..., i, 0]).square().mean()
         abstraction = torch.stack([o.abstraction_loss for o in mine]).mean()
         loss = policy + cfg.value_coef * value - cfg.entropy_coef * entropy
-        loss = loss + cfg.abstraction_coef * abstraction
+        loss = loss + targets["abstraction_coef"].item() * abstraction
         info |= {f"agent{i}_policy": policy.item(), f"agent{i}_value": value.item(),
                  f"agent{i}_entropy": entropy.item(), f"agent{i}_abstraction": abstraction.item()}  # fmt: skip
         if mine[0].message_logits is not None:
@@ -134,6 +134,7 @@ def rollout_targets(
         "weights": scale_advantages(adv, active, state, spec.a3c.advantage_norm),
         "returns": adv + values, "moves": moves,
         "move_logp": old_log_probs(move_logits, moves), "active": active,
+        "abstraction_coef": torch.tensor(abstraction_weight(spec.a3c, state.global_step)),
     }  # fmt: skip
     if rollout.outputs[0][0].message_logits is not None:
         symbols = torch.stack(

@@ -144,7 +144,9 @@ class RolloutWorker:
             warnings.simplefilter("ignore", DeprecationWarning)
             self.restarted = bool(ray.get_runtime_context().was_current_actor_reconstructed)
 
-    def compute_gradients(self, weights: dict[str, np.ndarray], seed: int) -> dict[str, Any]:
+    def compute_gradients(
+        self, weights: dict[str, np.ndarray], seed: int, step: int = 0
+    ) -> dict[str, Any]:
         """One rollout from ``weights``: clipped gradients (parameter order), steps, stats.
 
         A ``seed`` other than the last one starts a fresh env, model and RNG stream
@@ -155,6 +157,7 @@ class RolloutWorker:
             self.env, self.local, self.state = start_worker(self.spec, seed)
             self.seed = seed
         self.local.load_state_dict({k: torch.tensor(v) for k, v in weights.items()})
+        self.state.global_step = step  # the run's decision steps, for the abstraction warm-up
         rollout, losses = rollout_gradients(self.local, self.env, self.state, self.spec)
         params = list(self.local.parameters())
         losses["grad_norm"] = float(nn.utils.clip_grad_norm_(params, self.spec.a3c.max_grad_norm))
@@ -215,7 +218,8 @@ class RayLearner:
     def submit(self, rank: int) -> None:
         """Send ``rank`` the current global weights with its next task."""
         weights = {k: v.detach().numpy() for k, v in self.state.models.state_dict().items()}
-        ref = self.actors[rank].compute_gradients.remote(weights, self.seeds[rank])
+        step = self.state.counters.step
+        ref = self.actors[rank].compute_gradients.remote(weights, self.seeds[rank], step)
         self.pending[ref] = rank
         self.sent_at[rank] = time.monotonic()
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 from torch import Tensor, nn
@@ -166,12 +167,73 @@ class RGCNLayer(nn.Module):
             out = out + self.bias
         return out if self.activation is None else ACTIVATIONS[self.activation](out)
 
+    def propagate_edges(self, h: Tensor, edges: Any, inverse_degree: Tensor) -> Tensor:
+        """The layer on per-graph weighted edge lists (``learners.abstractors.KeptEdges``).
+
+        h (batch, N, in); ``inverse_degree`` (batch, N·R) is 1 / c_{i,r} of the kept
+        edges (``edge_inverse_degree``). The basis-mixed adjacency (batch, N, B·N) is
+        scattered from the E edges (E·B values per graph instead of a (N, N, R) dense
+        mask), then one batched matmul aggregates.
+        """
+        batch, n = h.shape[0], h.shape[1]
+        b, r = self.num_bases, self.num_relations
+        slot = edges.node * r + edges.relation  # (E,)
+        coef = (edges.weight * inverse_degree.index_select(1, slot)).unsqueeze(-1)
+        coef = coef * self.comp.index_select(0, edges.relation)  # (batch, E, B)
+        k = torch.arange(b, device=h.device)
+        flat = ((edges.node[:, None] * b + k) * n + edges.neighbour[:, None]).flatten()
+        mixed = coef.new_zeros(batch, n * b * n).index_add(1, flat, coef.flatten(1))
+        projected = torch.matmul(h.unsqueeze(1), self.bases)  # (batch, B, N, out)
+        out = mixed.view(batch, n, b * n) @ projected.flatten(1, 2) + h @ self.root
+        if self.bias is not None:
+            out = out + self.bias
+        return out if self.activation is None else ACTIVATIONS[self.activation](out)
+
+    def shared_mixing(self, prepared: PreparedAdjacency) -> Tensor:
+        """(N, B·N) basis-mixed normalised adjacency of a shared graph, index (i, (k, j))."""
+        comp = prepared.inverse_degree.unsqueeze(-1) * self.comp  # (N, R, B)
+        mixed = torch.einsum("ijr,irk->ikj", prepared.relation_last, comp)
+        return mixed.reshape(mixed.shape[0], -1)
+
+    def propagate_node_major(self, h: Tensor, mixed: Tensor) -> Tensor:
+        """The layer on node-major states h (N, batch, in) of one graph shared by the batch.
+
+        ``mixed`` is ``shared_mixing``'s (N, B·N). Every product is one large matmul:
+        H·V_k for all bases at once laid out (B·N, batch·out), then (N, B·N) by that,
+        so nothing is broadcast or copied per batch element (the batch-major path ran
+        its shared-graph aggregation as a broadcast matmul that copied the adjacency
+        for every graph: 8 layers of it held the paper policy to ~800 steps/s).
+        """
+        n, batch = h.shape[0], h.shape[1]
+        if h.shape[-1] != self.in_channels or mixed.shape != (n, self.num_bases * n):
+            raise ValueError(
+                f"expected h (N, batch, {self.in_channels}) and mixing (N, {self.num_bases}·N); "
+                f"got h {tuple(h.shape)}, mixing {tuple(mixed.shape)}"
+            )
+        flat = h.reshape(n * batch, self.in_channels)
+        projected = torch.matmul(flat, self.bases)  # (B, N·batch, out)
+        aggregated = mixed @ projected.reshape(self.num_bases * n, batch * self.out_channels)
+        out = aggregated.view(n, batch, self.out_channels) + (flat @ self.root).view(
+            n, batch, self.out_channels
+        )
+        if self.bias is not None:
+            out = out + self.bias
+        return out if self.activation is None else ACTIVATIONS[self.activation](out)
+
     def extra_repr(self) -> str:
         return (
             f"{self.in_channels}, {self.out_channels}, num_relations={self.num_relations}, "
             f"num_bases={self.num_bases}, bias={self.bias is not None}, "
             f"activation={self.activation}"
         )
+
+
+def edge_inverse_degree(edges: Any) -> Tensor:
+    """(batch, N·R) 1 / c_{i,r} of weighted edge lists (0-degree slots keep 1)."""
+    slots = edges.num_nodes * edges.num_relations
+    degree = edges.weight.new_zeros(edges.weight.shape[0], slots)
+    degree = degree.index_add(1, edges.node * edges.num_relations + edges.relation, edges.weight)
+    return 1.0 / degree.clamp_min(1.0)
 
 
 class RGCN(nn.Module):
@@ -194,6 +256,12 @@ class RGCN(nn.Module):
             smooths the view: 8 plain layers learnt nothing in 20 minutes of PPO where an
             MLP over the same tiles learnt (issue 9); the skip path keeps every node's own
             tile in its state, so depth adds context instead of washing it out.
+        norm: a LayerNorm (no affine) over each node's state after every layer (after
+            the residual sum). Without it the residual sums grow: at initialisation the
+            paper's 8 layers gave node states of mean |h| 5.9 (1 layer: 0.23), most of it
+            the same for every view (across-view std / mean norm of the readout 0.14,
+            1 layer: 0.33), and an 8-layer policy stayed at random level for 900k
+            decision steps where the flat encoder left it by 600k (issue 9).
     """
 
     def __init__(
@@ -207,6 +275,7 @@ class RGCN(nn.Module):
         activation: str | None = "relu",
         final_activation: bool = True,
         residual: bool = False,
+        norm: bool = False,
     ):
         super().__init__()
         if isinstance(num_layers, bool) or not isinstance(num_layers, int) or num_layers < 1:
@@ -226,15 +295,34 @@ class RGCN(nn.Module):
         self.in_channels, self.out_channels = in_channels, out
         self.num_relations = num_relations
         self.residual = residual
+        self.norms = (
+            nn.ModuleList(nn.LayerNorm(size, elementwise_affine=False) for size in sizes[1:])
+            if norm else None
+        )  # fmt: skip
 
     def reset_parameters(self) -> None:
         for layer in self.layers:
             layer.reset_parameters()
 
-    def forward(self, h: Tensor, adjacency: Tensor) -> Tensor:
-        """h (batch, N, in), adjacency (batch, R, N, N) or shared (R, N, N) → (batch, N, out)."""
+    def forward(self, h: Tensor, adjacency: Any) -> Tensor:
+        """h (batch, N, in) → (batch, N, out) on adjacency (batch, R, N, N), shared
+        (R, N, N), or per-graph weighted edges (``learners.abstractors.KeptEdges``)."""
+        if not isinstance(adjacency, Tensor):  # a per-graph weighted edge list
+            inverse_degree = edge_inverse_degree(adjacency)
+            for k, layer in enumerate(self.layers):
+                h = self._update(k, h, layer.propagate_edges(h, adjacency, inverse_degree))
+            return h
         prepared = prepare_adjacency(adjacency)
-        for layer in self.layers:
-            out = layer.propagate(h, prepared)
-            h = h + out if self.residual and out.shape == h.shape else out
+        if adjacency.dim() == 3:  # one graph for the whole batch: node-major, large matmuls
+            h = h.transpose(0, 1)
+            for k, layer in enumerate(self.layers):
+                h = self._update(k, h, layer.propagate_node_major(h, layer.shared_mixing(prepared)))
+            return h.transpose(0, 1)
+        for k, layer in enumerate(self.layers):
+            h = self._update(k, h, layer.propagate(h, prepared))
         return h
+
+    def _update(self, k: int, h: Tensor, out: Tensor) -> Tensor:
+        """Layer k's new states: the residual sum (where sizes match), then the norm."""
+        h = h + out if self.residual and out.shape == h.shape else out
+        return h if self.norms is None else self.norms[k](h)

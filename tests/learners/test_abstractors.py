@@ -3,6 +3,8 @@ the RGAE learns to reconstruct; ``none`` passes the graph through."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -11,9 +13,11 @@ from learners.abstractors import (
     MLPAbstractor,
     NoAbstractor,
     RGAEAbstractor,
+    edge_index,
     frobenius_loss,
     make_abstractor,
 )
+from learners.rgcn import RGCN
 from mjnav.graph import node_features, view_adjacency
 
 torch.set_num_threads(1)
@@ -42,7 +46,7 @@ def _scoring_everything(bias: float) -> MLPAbstractor:
 def test_mlp_keeping_every_edge_hands_on_the_whole_graph(graph):
     h, adjacency, features = graph
     out = _scoring_everything(100.0)(h, adjacency, features, torch.Generator().manual_seed(0))
-    assert torch.equal(out.adjacency.detach(), adjacency.expand_as(out.adjacency))
+    assert torch.equal(out.dense_adjacency().detach(), adjacency.expand_as(out.dense_adjacency()))
     assert torch.equal(out.node_mask, torch.ones(3, VIEW * VIEW))
 
 
@@ -54,7 +58,7 @@ def test_mlp_nodes_whose_scored_edges_all_drop_are_removed_with_the_agents_edges
     only_agent = torch.zeros(3, VIEW * VIEW)
     only_agent[:, CENTRE] = 1.0
     assert torch.equal(out.node_mask, only_agent)
-    assert out.adjacency.detach().sum() == 0  # the centre has no neighbour left
+    assert out.dense_adjacency().detach().sum() == 0  # the centre has no neighbour left
 
 
 def test_mlp_agent_edges_live_while_their_other_end_does(graph):
@@ -67,19 +71,22 @@ def test_mlp_agent_edges_live_while_their_other_end_does(graph):
         abstractor.target.bias.zero_()
     scores = torch.full((3, 25, 25, 14), 100.0)
     scores[:, 0, :, :] = scores[:, :, 0, :] = -100.0
-    abstractor.edge_scores = lambda _h: scores  # type: ignore[method-assign]
+    abstractor.edge_scores = lambda _h, edges: scores.flatten(1)[:, edges.scored]  # type: ignore[method-assign]
     out = abstractor(h, local, features, torch.Generator().manual_seed(0))
     assert out.node_mask[:, 0].sum() == 0 and out.node_mask[:, 1:].min() == 1
-    assert out.adjacency[:, :, 0, :].sum() == 0 and out.adjacency[:, :, :, 0].sum() == 0
+    assert (
+        out.dense_adjacency()[:, :, 0, :].sum() == 0
+        and out.dense_adjacency()[:, :, :, 0].sum() == 0
+    )
     # The agent's edges to its neighbours (6, 7, 8, 11, 13, 16, 17, 18) are all there.
     own = local[:, CENTRE].expand(3, -1, -1)
-    assert torch.equal(out.adjacency[:, :, CENTRE].detach(), own)
+    assert torch.equal(out.dense_adjacency()[:, :, CENTRE].detach(), own)
 
 
 def test_mlp_loss_is_the_sum_of_frobenius_norms(graph):
     h, adjacency, features = graph
     out = MLPAbstractor(8, 14)(h, adjacency, features, torch.Generator().manual_seed(1))
-    kept = out.adjacency.detach()
+    kept = out.dense_adjacency().detach()
     expected = np.mean(
         [sum(np.sqrt((kept[b, r].numpy() ** 2).sum()) for r in range(14)) for b in range(3)]
     )
@@ -91,7 +98,7 @@ def test_mlp_mask_is_hard_and_its_loss_reaches_the_scorer(graph):
     h, adjacency, features = graph
     abstractor = MLPAbstractor(8, 14)
     out = abstractor(h, adjacency, features, torch.Generator().manual_seed(2))
-    assert set(out.adjacency.detach().unique().tolist()) <= {0.0, 1.0}
+    assert set(out.dense_adjacency().detach().unique().tolist()) <= {0.0, 1.0}
     out.loss.backward()
     assert abstractor.out.weight.grad.abs().sum() > 0
 
@@ -99,12 +106,12 @@ def test_mlp_mask_is_hard_and_its_loss_reaches_the_scorer(graph):
 def test_mlp_sampling_follows_its_generator_and_eval_is_deterministic(graph):
     h, adjacency, features = graph
     abstractor = MLPAbstractor(8, 14)
-    a = abstractor(h, adjacency, features, torch.Generator().manual_seed(3)).adjacency
-    b = abstractor(h, adjacency, features, torch.Generator().manual_seed(3)).adjacency
+    a = abstractor(h, adjacency, features, torch.Generator().manual_seed(3)).dense_adjacency()
+    b = abstractor(h, adjacency, features, torch.Generator().manual_seed(3)).dense_adjacency()
     assert torch.equal(a, b)
     abstractor.eval()
-    c = abstractor(h, adjacency, features, torch.Generator().manual_seed(4)).adjacency
-    d = abstractor(h, adjacency, features, torch.Generator().manual_seed(5)).adjacency
+    c = abstractor(h, adjacency, features, torch.Generator().manual_seed(4)).dense_adjacency()
+    d = abstractor(h, adjacency, features, torch.Generator().manual_seed(5)).dense_adjacency()
     assert torch.equal(c, d)
 
 
@@ -156,3 +163,38 @@ def test_factory_names_and_errors():
         make_abstractor("gat", 8, 14)
     with pytest.raises(ValueError, match="tau"):
         MLPAbstractor(8, 14, tau=-1.0)
+
+
+def test_mlp_scores_on_pairs_equal_the_dense_mlp_on_every_edge(graph):
+    h, adjacency, features = graph
+    abstractor = MLPAbstractor(8, 14)
+    edges = edge_index(adjacency)
+    own = abstractor.own(h[:, CENTRE])[:, None]
+    pre = (abstractor.target(h) + own)[:, :, None] + abstractor.source(h)[:, None, :]
+    dense = abstractor.out(torch.relu(pre)).flatten(1)[:, edges.scored]  # (batch, E)
+    assert torch.allclose(abstractor.edge_scores(h, edges), dense, atol=1e-6)
+
+
+def test_rgcn_on_kept_edges_equals_it_on_the_dense_kept_adjacency(graph):
+    h, adjacency, features = graph
+    out = MLPAbstractor(8, 14)(h, adjacency, features, torch.Generator().manual_seed(6))
+    assert 0 < out.edges.weight.detach().mean() < 1  # some edges dropped, some kept
+    weight = out.edges.weight.detach().requires_grad_()
+    edges = dataclasses.replace(out.edges, weight=weight)
+    layer = RGCN(8, 8, 14, num_layers=1, num_bases=2)
+    sparse = layer(h, edges)
+    dense_weight = out.edges.weight.detach().requires_grad_()
+    dense = layer(h, dataclasses.replace(out.edges, weight=dense_weight).dense())
+    assert torch.allclose(sparse, dense, atol=1e-5)
+    sparse.square().sum().backward()
+    dense.square().sum().backward()
+    assert torch.allclose(weight.grad, dense_weight.grad, atol=1e-4)  # through 1/c_{i,r} too
+
+
+def test_mlp_node_removal_passes_the_policys_gradient_to_the_edge_scores(graph):
+    h, adjacency, features = graph
+    abstractor = MLPAbstractor(8, 14)
+    out = abstractor(h, adjacency, features, torch.Generator().manual_seed(7))
+    assert set(out.node_mask.detach().unique().tolist()) <= {0.0, 1.0}
+    out.node_mask.sum().backward()  # a loss that depends only on which nodes remain
+    assert abstractor.out.weight.grad.abs().sum() > 0

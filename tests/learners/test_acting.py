@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import torch
 
@@ -31,6 +33,29 @@ def test_two_steps_on_the_batch_backend_connect_sender_and_receiver():
     assert [o.move_logits.shape for o in second] == [(3, 4), (3, 4)]
     second[1].move_value.sum().backward()  # robot_1's critic, one step later
     assert policies[0].message_head.policy.weight.grad.abs().sum() > 0
+
+
+def test_a_shared_policy_runs_the_team_as_one_batch_with_the_same_outputs():
+    import dataclasses
+
+    torch.manual_seed(0)
+    config = dataclasses.replace(POLICY, share_parameters=True, abstractor="none")
+    policies = make_policies(config).eval()  # greedy messages: no noise to draw
+    assert policies[0] is policies[1]
+    assert len(list(policies.parameters())) == len(list(policies[0].parameters()))
+    env = BatchGridWorld(ENV, num_envs=3)
+    obs = env.reset(0)
+    hidden = [p.initial_state(3) for p in policies]
+    team = team_step(policies, obs, hidden, None, ENV.size)
+    alone = team_step([policies[0], copy.deepcopy(policies[0])], obs, hidden, None, ENV.size)
+    for shared, single in zip(team, alone, strict=True):
+        assert torch.allclose(shared.move_logits, single.move_logits, atol=1e-6)
+        assert torch.allclose(shared.hidden, single.hidden, atol=1e-6)
+        assert torch.equal(shared.message_bits, single.message_bits)
+    # The agent id is an input: the two agents' logits differ on the same tiles.
+    same = dataclasses.replace(obs, tiles=np.repeat(obs.tiles[:, :1], 2, axis=1))
+    out = team_step(policies, same, hidden, None, ENV.size)
+    assert not torch.allclose(out[0].move_logits, out[1].move_logits)
 
 
 def test_stack_observations_is_a_batch_of_one():
