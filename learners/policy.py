@@ -16,11 +16,15 @@ layers and no abstraction), so a second copy would nearly halve the training rat
 a network that reads the same view. ``separate_networks=False`` gives one torso and
 GRU with two heads.
 
-The GRU core is on by default: a 7×7 view of a 15×15 maze does not show the goal most
-of the time, and an agent without memory cannot explore systematically (the frontier
-baseline needs its memory of seen cells for the same reason). ``core="none"`` gives
-the paper's feed-forward reading. With separate networks each has its own GRU; the
-recurrent state is their concatenation, (B, 2·core_size), so callers carry one tensor.
+The core is feed-forward by default (``core="none"``), as in the paper. A GRU core
+(``core="gru"``) gives the agent a memory, which a 7×7 view of a 15×15 maze would seem
+to need, but under A3C it stopped learning: on the paper setting the flat encoder with
+a GRU stayed at the uniform move entropy (1.386) for 1M decision steps (t_max 16 or 64,
+lr 5e-4 or 2e-3, with or without backpropagation through time, with the torso skipping
+past the GRU), where the same encoder feed-forward left random level by 600k steps and
+reached team success 0.93 / SPL 0.42 (training episodes) at 3.5M (issue 9, one core).
+With separate networks each has its own GRU; the recurrent state is their
+concatenation, (B, 2·core_size), so callers carry one tensor.
 
 The arrived flag: an agent on the goal waits there (its moves are ignored) and sees
 itself, not the goal, in the centre of its view; the flag (it knows it was paid
@@ -78,8 +82,9 @@ class PolicyConfig:
     """Basis matrices per R-GCN layer."""
     abstractor: str = "mlp"
     """Graph abstractor: ``none``, ``mlp`` or ``rgae``."""
-    core: str = "gru"
-    """Recurrent core: ``gru`` or ``none`` (feed-forward)."""
+    core: str = "none"
+    """Recurrent core: ``none`` (feed-forward, the paper's) or ``gru`` (see the module
+    docstring for why it is not the default)."""
     core_size: int = 128
     """Width of the torso and of the GRU state."""
     head_hidden: int = 64
@@ -94,6 +99,10 @@ class PolicyConfig:
     or ``pool`` (own node ⊕ mean over the kept nodes)."""
     residual: bool = True
     """Skip connections in the R-GCN stacks (``learners.rgcn.RGCN``)."""
+    readout_tiles: bool = False
+    """Add each node's one-hot tile to its state in the graph readout (a jumping-knowledge
+    readout, Xu et al. 2018, with the input as layer 0): removed nodes stay zeroed, so
+    the abstractor still decides what the policy sees."""
     norm: bool = False
     """LayerNorm of the node states after every R-GCN layer (``learners.rgcn.RGCN``): for
     deep stacks, whose residual sums otherwise grow (8 layers: mean |h| 5.9 at
@@ -160,7 +169,9 @@ class GraphEncoder(nn.Module):
             self.post = RGCN(d, d, r, config.post_layers, min(config.num_bases, r),
                              residual=config.residual, norm=config.norm)  # fmt: skip
         self.readout = config.readout
-        self.out_channels = n * d if config.readout == "flat" else 2 * d
+        self.tiles = N_TILE_CLASSES if config.readout_tiles else 0
+        width = d + self.tiles
+        self.out_channels = n * width if config.readout == "flat" else 2 * width
 
     def forward(
         self, features: Tensor, generator: torch.Generator | None = None
@@ -171,6 +182,8 @@ class GraphEncoder(nn.Module):
         kept = graph.edges if graph.edges is not None else graph.adjacency
         z = graph.nodes if self.post is None else self.post(graph.nodes, kept)
         mask = graph.node_mask.unsqueeze(-1)
+        if self.tiles:
+            z = torch.cat([z, features[..., : self.tiles]], dim=-1)
         z = z * mask  # removed nodes carry nothing to the readout
         if self.readout == "flat":
             return z.flatten(1), graph.loss

@@ -39,7 +39,7 @@ def test_a_shared_policy_runs_the_team_as_one_batch_with_the_same_outputs():
     import dataclasses
 
     torch.manual_seed(0)
-    config = dataclasses.replace(POLICY, share_parameters=True, abstractor="none")
+    config = dataclasses.replace(POLICY, share_parameters=True, abstractor="none", core="gru")
     policies = make_policies(config).eval()  # greedy messages: no noise to draw
     assert policies[0] is policies[1]
     assert len(list(policies.parameters())) == len(list(policies[0].parameters()))

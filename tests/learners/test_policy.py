@@ -152,7 +152,7 @@ def test_separate_networks_share_only_perception(observations):
     assert all(p.grad is None for p in policy.trunks[0].parameters())  # the move network
     assert any(p.grad is not None for p in policy.perception.parameters())
     shared = AgentPolicy(PolicyConfig(**SMALL, comm_bits=3, abstractor="none",
-                                      separate_networks=False))  # fmt: skip
+                                      separate_networks=False, core="gru"))  # fmt: skip
     assert len(shared.trunks) == 1 and shared.initial_state(2).shape == (2, 16)
 
 
@@ -164,3 +164,19 @@ def test_arrived_flag_changes_the_critic(observations):
     waiting = observation_tensors({**obs, "arrived": np.array(True)})
     moving = observation_tensors(obs)
     assert policy(waiting).move_value.item() != policy(moving).move_value.item()
+
+
+def test_the_tile_readout_carries_each_kept_nodes_tile_and_zeroes_removed_ones(observations):
+    from learners.policy import GraphEncoder
+
+    batch = observation_tensors(observations["robot_0"], size=(9, 9))
+    encoder = GraphEncoder(PolicyConfig(**SMALL, abstractor="mlp", readout_tiles=True))
+    with torch.no_grad():  # drop every scored edge: only the agent's node remains
+        encoder.abstractor.out.bias.fill_(-100.0)
+        encoder.abstractor.out.weight.zero_()
+    readout, _ = encoder(batch.features, torch.Generator().manual_seed(0))
+    nodes = readout.view(1, 25, -1)
+    assert nodes.shape[-1] == 8 + 5  # R-GCN state ⊕ one-hot tile
+    assert torch.equal(nodes[0, 12, 8:], batch.features[0, 12, :5])  # the agent: SELF
+    others = torch.cat([nodes[0, :12], nodes[0, 13:]])
+    assert others.abs().sum() == 0  # removed nodes show neither state nor tile
