@@ -1,10 +1,18 @@
-"""Dense, batched relational graph convolution (R-GCN) with basis decomposition.
+"""Batched relational graph convolution (R-GCN) with basis decomposition.
 
-The view graphs of mjnav are small and fixed (49 nodes, up to 14 relations), so the
-layer works on dense adjacency ``A`` of shape (batch, relations, nodes, nodes) instead
-of edge lists: one batched matmul per layer replaces PyG's per-relation scatter. ``A``
-may be a float mask (e.g. the straight-through keep/drop mask of an abstractor), and
-gradients flow through it, the degree normalisation included.
+The view graphs of mjnav are small and fixed (49 nodes, up to 14 relations), so a layer
+never loops over relations: the degree-normalised adjacency is mixed through the basis
+coefficients once, and one or two large matmuls aggregate. The adjacency comes in three
+forms, each with its own layout of the same layer:
+
+- shared (R, N, N), the view graph of every observation: node-major states (N, batch,
+  d), so each product is one matmul over the whole batch (``propagate_node_major``);
+- per graph, dense (batch, R, N, N), possibly a float mask (``propagate``);
+- per graph, a weighted edge list (``learners.abstractors.KeptEdges``, the MLP
+  abstractor's output): the mixed adjacency is scattered from the edges
+  (``propagate_edges``).
+
+Gradients flow through masks and edge weights, the degree normalisation included.
 
 Convention (as in ``mjnav.graph``): ``A[b, r, i, j] = 1`` when j ∈ N_i^r, i.e. node i
 aggregates from node j under relation r (PyG edge j → i).
