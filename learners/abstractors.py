@@ -141,8 +141,6 @@ class EdgeIndex:
     """int64 (E,) node j of each scored edge."""
     scored_relation: Tensor
     """int64 (E,) relation of each scored edge."""
-    forced: Tensor
-    """int64 (F,) edges touching the agent's node (always kept)."""
     forced_other: Tensor
     """int64 (F,) the end of each forced edge that is not the agent."""
     forced_relation: Tensor
@@ -155,8 +153,6 @@ class EdgeIndex:
     """int64 (P,) node i of each distinct (i, j) pair among the scored edges."""
     pair_target: Tensor
     """int64 (P,) node j of each pair."""
-    scored_pair: Tensor
-    """int64 (E,) the pair of each scored edge."""
     scored_score: Tensor
     """int64 (E,) index of each scored edge in the flat (P, R) per-pair scores."""
     scored_degree: Tensor
@@ -179,9 +175,9 @@ def edge_index(adjacency: Tensor) -> EdgeIndex:
     other = torch.where(i == n // 2, j, i)
     si, sj = i[~touches], j[~touches]
     pairs, scored_pair = torch.unique(si * n + sj, return_inverse=True)
-    edges = EdgeIndex(flat[~touches], si, sj, r[~touches], flat[touches], other[touches],
+    edges = EdgeIndex(flat[~touches], si, sj, r[~touches], other[touches],
                       r[touches], i[touches], j[touches], pairs // n, pairs % n,
-                      scored_pair, scored_pair * relations + r[~touches],
+                      scored_pair * relations + r[~touches],
                       torch.bincount(torch.cat([si, sj]), minlength=n).clamp_min(1).float())  # fmt: skip
     if len(_EDGE_CACHE) > 64:
         _EDGE_CACHE.clear()

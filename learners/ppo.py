@@ -81,9 +81,10 @@ def old_log_probs(logits: Tensor, actions: Tensor) -> Tensor:
 
 def minibatch_loss(
     policies: nn.ModuleList, rollout: Rollout, copies: np.ndarray, targets: dict[str, Tensor],
-    spec: TrainSpec,
+    spec: TrainSpec, abstraction_coef: float,
 ) -> tuple[Tensor, dict[str, float]]:  # fmt: skip
-    """The PPO loss of every agent's two networks on the env copies ``copies``."""
+    """The PPO loss of every agent's two networks on the env copies ``copies``; the
+    abstraction loss weighs ``abstraction_coef`` (``a3c_config.abstraction_weight``)."""
     cfg = spec.a3c
     steps = replay(policies, rollout, copies, spec.env.size)
     values = torch.stack([values_of(outputs) for outputs in steps])  # (T, b, N, 2)
@@ -101,7 +102,7 @@ def minibatch_loss(
         value = 0.5 * (returns[..., i, 0] - values[..., i, 0]).square().mean()
         abstraction = torch.stack([o.abstraction_loss for o in mine]).mean()
         loss = policy + cfg.value_coef * value - cfg.entropy_coef * entropy
-        loss = loss + targets["abstraction_coef"].item() * abstraction
+        loss = loss + abstraction_coef * abstraction
         info |= {f"agent{i}_policy": policy.item(), f"agent{i}_value": value.item(),
                  f"agent{i}_entropy": entropy.item(), f"agent{i}_abstraction": abstraction.item()}  # fmt: skip
         if mine[0].message_logits is not None:
@@ -134,7 +135,6 @@ def rollout_targets(
         "weights": scale_advantages(adv, active, state, spec.a3c.advantage_norm),
         "returns": adv + values, "moves": moves,
         "move_logp": old_log_probs(move_logits, moves), "active": active,
-        "abstraction_coef": torch.tensor(abstraction_weight(spec.a3c, state.global_step)),
     }  # fmt: skip
     if rollout.outputs[0][0].message_logits is not None:
         symbols = torch.stack(
@@ -170,7 +170,14 @@ def ppo_rollout(
     info: dict[str, float] = {}
     for _ in range(cfg.epochs):
         for copies in np.array_split(rng.permutation(env.num_envs), cfg.minibatches):
-            loss, info = minibatch_loss(local, rollout, np.sort(copies), targets, spec)
+            loss, info = minibatch_loss(
+                local,
+                rollout,
+                np.sort(copies),
+                targets,
+                spec,
+                abstraction_weight(cfg, state.global_step),
+            )
             local.zero_grad(set_to_none=True)
             loss.backward()
             info["grad_norm"] = step()
