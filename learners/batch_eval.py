@@ -4,9 +4,9 @@
 ``mjnav.batch.BatchGridWorld`` (the same mazes as ``learners.evaluate.evaluate`` with
 the PettingZoo env), all copies advancing together, so each decision is one batched
 forward pass per agent instead of one per episode. It returns the same metrics with
-the same definitions. Only each copy's first episode counts; a copy that has finished
-keeps stepping (it resets itself) until the slowest copy is done, and its later
-episodes are ignored. Episodes go in chunks of ``chunk`` copies to bound memory.
+the same definitions. Only each copy's first episode counts: the policy runs on the
+copies still in it, and a copy that has finished steps on with move 0 (it resets
+itself; nothing it does is read) until the slowest copy is done. Episodes go in chunks of ``chunk`` copies to bound memory.
 """
 
 from __future__ import annotations
@@ -35,23 +35,36 @@ def play_chunk(
     """One episode per seed, all at once; per-episode metrics as in ``learners.evaluate``."""
     world = BatchGridWorld(config, len(seeds))
     obs = world.reset(list(seeds))
-    n = config.n_agents
-    hidden = [p.initial_state(len(seeds)) for p in policies]
-    sent = None
-    arrived = np.zeros((len(seeds), n), bool)
-    returns = np.zeros((len(seeds), n))
-    collisions = np.zeros(len(seeds))
-    rows: list[dict[str, float] | None] = [None] * len(seeds)
-    while any(r is None for r in rows):
-        outputs = team_step(policies, obs, hidden, sent, config.size, generator, arrived)
+    n, copies = config.n_agents, len(seeds)
+    hidden = [p.initial_state(copies) for p in policies]
+    sent: list[torch.Tensor] | None = None
+    arrived = np.zeros((copies, n), bool)
+    returns = np.zeros((copies, n))
+    collisions = np.zeros(copies)
+    moves = np.zeros((copies, n), np.int64)
+    bits = np.zeros((copies, n, config.comm_bits), np.uint8) if config.comm_bits else None
+    rows: list[dict[str, float] | None] = [None] * copies
+    live = np.arange(copies)
+    while len(live):
+        # Only the copies still in their first episode are evaluated; the others step
+        # with move 0 and zero bits, and what they do is never read.
+        index = torch.from_numpy(live)
+        outputs = team_step(
+            policies, obs.take(live), [None if h is None else h[index] for h in hidden],
+            None if sent is None else [s[index] for s in sent], config.size, generator,
+            arrived[live],
+        )  # fmt: skip
         if greedy:
-            moves = torch.stack([o.move_logits.argmax(-1) for o in outputs], 1)
+            chosen = torch.stack([o.move_logits.argmax(-1) for o in outputs], 1)
         else:
-            moves = torch.stack([sample_moves(o.move_logits, generator) for o in outputs], 1)
-        bits = None
-        if outputs[0].message_bits is not None:
-            bits = torch.stack([o.message_bits for o in outputs], 1).numpy().astype(np.uint8)
-        step = world.step(moves.numpy(), bits)
+            chosen = torch.stack([sample_moves(o.move_logits, generator) for o in outputs], 1)
+        moves[:] = 0
+        moves[live] = chosen.numpy()
+        if bits is not None:
+            bits[:] = 0
+            sent_now = [o.message_bits for o in outputs]
+            bits[live] = torch.stack(sent_now, 1).numpy().astype(np.uint8)
+        step = world.step(moves, bits)
         returns += step.rewards
         collisions += step.collisions.sum(axis=1)
         for b in step.done:
@@ -59,12 +72,18 @@ def play_chunk(
                 rows[b] = _episode_row(step, int(b), returns[b], collisions[b])
         ended = step.terminated | step.truncated
         arrived = step.reached_goal & ~ended[:, None]
-        alive = torch.from_numpy(~ended).float()[:, None]
-        hidden = [None if o.hidden is None else o.hidden * alive for o in outputs]
-        sent = None if bits is None else [o.message_bits * alive for o in outputs]
+        for i, o in enumerate(outputs):
+            if o.hidden is not None:
+                hidden[i][index] = o.hidden
+        if bits is not None:
+            if sent is None:
+                sent = [torch.zeros(copies, config.comm_bits) for _ in range(n)]
+            for i, o in enumerate(outputs):
+                sent[i][index] = o.message_bits
         returns[step.done] = 0.0
         collisions[step.done] = 0.0
         obs = step.obs
+        live = np.array([b for b in range(copies) if rows[b] is None], dtype=np.int64)
     return rows  # type: ignore[return-value]
 
 

@@ -12,10 +12,15 @@ from learners.policy import make_policies
 from mjnav.config import NavConfig
 
 
-@pytest.mark.parametrize("abstractor", ["none", "mlp"])
-def test_greedy_batch_evaluation_equals_the_sequential_one(abstractor):
-    torch.manual_seed(0)
-    env_cfg = NavConfig(size=7, density=0.15, max_steps=30, comm_bits=3)
+@pytest.mark.parametrize(
+    ("abstractor", "core", "size", "density"),
+    [("none", "none", 7, 0.15), ("mlp", "none", 7, 0.15), ("none", "gru", 7, 0.15),
+     ("none", "gru", 5, 0.0)],  # fmt: skip
+)
+def test_greedy_batch_evaluation_equals_the_sequential_one(abstractor, core, size, density):
+    # Seed 5 gives the 5×5 case an untrained policy of which one episode ends early.
+    torch.manual_seed(5 if size == 5 else 0)
+    env_cfg = NavConfig(size=size, density=density, max_steps=30, comm_bits=3)
     spec = TrainSpec.build(
         env_cfg,
         {
@@ -24,6 +29,7 @@ def test_greedy_batch_evaluation_equals_the_sequential_one(abstractor):
             "hidden": 8,
             "core_size": 16,
             "head_hidden": 16,
+            "core": core,
         },
     )
     policies = make_policies(spec.policy).eval()
@@ -33,6 +39,8 @@ def test_greedy_batch_evaluation_equals_the_sequential_one(abstractor):
         env, PolicyAgent(policies, env.possible_agents, env_cfg.size, True), 12, seed=40
     )
     assert batched == sequential
+    if size == 5:  # copies finish at different steps: the evaluator ran on a shrinking subset
+        assert batched["episode_length"].ci95 > 0.0
     assert batched["timeout"].mean > 0.0 or batched["team_success"].mean > 0.0
 
 
