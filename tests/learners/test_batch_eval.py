@@ -14,8 +14,12 @@ from mjnav.config import NavConfig
 
 @pytest.mark.parametrize(
     ("abstractor", "core", "size", "density"),
-    [("none", "none", 7, 0.15), ("mlp", "none", 7, 0.15), ("none", "gru", 7, 0.15),
-     ("none", "gru", 5, 0.0)],  # fmt: skip
+    [
+        ("none", "none", 7, 0.15),
+        ("mlp", "none", 7, 0.15),
+        ("none", "gru", 7, 0.15),
+        ("none", "gru", 5, 0.0),
+    ],  # fmt: skip
 )
 def test_greedy_batch_evaluation_equals_the_sequential_one(abstractor, core, size, density):
     # Seed 5 gives the 5×5 case an untrained policy of which one episode ends early.
