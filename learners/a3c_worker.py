@@ -69,6 +69,8 @@ class Rollout:
     """Each agent's recurrent state when the rollout began."""
     start_sent: list[Tensor] | None = None
     """Each agent's bits sent on the step before the rollout (None on the first)."""
+    last_moves: list[np.ndarray] = field(default_factory=list)
+    """int (B, N) per step: every agent's previous move (-1 at an episode's start)."""
 
 
 @dataclass
@@ -81,6 +83,8 @@ class WorkerState:
     sent: list[Tensor] | None = None
     arrived: np.ndarray | None = None
     """bool (B, N) agents waiting on the goal in the current episodes."""
+    last_moves: np.ndarray | None = None
+    """int (B, N) every agent's previous move, -1 where an episode has just begun."""
     scale: RunningScale = field(default_factory=RunningScale)
     """Running RMS of the advantages (``advantage_norm = "running"``)."""
     global_step: int = 0
@@ -116,9 +120,11 @@ def values_of(outputs: list[PolicyOutput]) -> Tensor:
 
 @torch.no_grad()
 def truncation_values(
-    policies: nn.ModuleList, result: BatchStep, outputs: list[PolicyOutput], size: tuple[int, int]
-) -> Tensor:
-    """(B, N, 2) values of the final observations of the copies truncated by this step."""
+    policies: nn.ModuleList, result: BatchStep, outputs: list[PolicyOutput],
+    size: tuple[int, int], moves: np.ndarray,
+) -> Tensor:  # fmt: skip
+    """(B, N, 2) values of the final observations of the copies truncated by this step
+    (``moves``, int (B, N), the moves that led to them)."""
     batch = result.rewards.shape[0]
     values = torch.zeros(batch, len(policies), 2)
     if result.final_obs is None or not result.truncated.any():
@@ -129,7 +135,8 @@ def truncation_values(
     index = torch.from_numpy(copies)
     hidden = [None if o.hidden is None else o.hidden[index] for o in outputs]
     sent = None if outputs[0].message_bits is None else [o.message_bits[index] for o in outputs]
-    last = team_step(policies, final, hidden, sent, size, arrived=result.reached_goal[copies])
+    last = team_step(policies, final, hidden, sent, size, arrived=result.reached_goal[copies],
+                     last_moves=moves[copies])  # fmt: skip
     values[index] = values_of(last)
     return values
 
@@ -141,10 +148,13 @@ def collect(
     rollout = Rollout(start_hidden=list(state.hidden), start_sent=state.sent)
     if state.arrived is None:
         state.arrived = np.zeros((env.num_envs, env.config.n_agents), bool)
+    if state.last_moves is None:
+        state.last_moves = np.full((env.num_envs, env.config.n_agents), -1)
     for _ in range(t_max):
         rollout.observations.append(state.obs)
+        rollout.last_moves.append(state.last_moves)
         outputs = team_step(policies, state.obs, state.hidden, state.sent, env.config.size,
-                            arrived=state.arrived)  # fmt: skip
+                            arrived=state.arrived, last_moves=state.last_moves)  # fmt: skip
         moves = torch.stack([sample_moves(o.move_logits) for o in outputs], dim=1)  # (B, N)
         bits = None
         if outputs[0].message_bits is not None:
@@ -156,8 +166,12 @@ def collect(
         rollout.episodes += episode_stats(result, state.returns)
         state.returns[done] = 0.0
         rollout.active.append(~state.arrived)
-        rollout.final_values.append(truncation_values(policies, result, outputs, env.config.size))
+        taken = moves.numpy()
+        rollout.final_values.append(
+            truncation_values(policies, result, outputs, env.config.size, taken)
+        )
         state.arrived = result.reached_goal & ~done[:, None]
+        state.last_moves = np.where(done[:, None], -1, taken)
         alive = torch.from_numpy(~done).float()[:, None]  # new episodes start from zeros
         state.hidden = [None if o.hidden is None else o.hidden * alive for o in outputs]
         if bits is not None:
@@ -221,7 +235,7 @@ def rollout_loss(
     cfg = spec.a3c
     with torch.no_grad():
         last = team_step(policies, state.obs, state.hidden, state.sent, spec.env.size,
-                         arrived=state.arrived)  # fmt: skip
+                         arrived=state.arrived, last_moves=state.last_moves)  # fmt: skip
     values = torch.stack([values_of(outputs) for outputs in rollout.outputs])  # (T, B, N, 2)
     adv = rollout_advantages(rollout, values, values_of(last), spec)
     returns = adv + values.detach()

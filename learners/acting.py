@@ -30,6 +30,7 @@ def team_step(
     size: tuple[int, int],
     generator: torch.Generator | None = None,
     arrived: np.ndarray | None = None,
+    last_moves: np.ndarray | None = None,
 ) -> list[PolicyOutput]:
     """Every agent's ``PolicyOutput`` for a batch of copies.
 
@@ -42,12 +43,19 @@ def team_step(
             all zeros, is read as is).
         size: maze (H, W), to scale positions.
         arrived: bool (B, N) agents already waiting on the goal; None: nobody has.
+        last_moves: int (B, N) every agent's previous move, -1 where an episode has just
+            begun; None: the first step everywhere. Read by policies with
+            ``observe_last_move``.
     """
     relayed: list[Tensor | None] = [None] * len(policies)
     if obs.messages is not None and sent_bits is not None:
         received = torch.from_numpy(obs.messages).float().transpose(0, 1)  # (N, B, N-1, bits)
         relayed = list(relay(sent_bits, received))
     batches = []
+    wants_last = any(getattr(p, "config", None) is not None and p.config.observe_last_move
+                     for p in policies)  # fmt: skip
+    if wants_last and last_moves is None:
+        last_moves = np.full((obs.tiles.shape[0], len(policies)), -1)
     for i in range(len(policies)):
         agent_obs: dict[str, np.ndarray] = {"tiles": obs.tiles[:, i]}
         if obs.messages is not None:
@@ -56,6 +64,8 @@ def team_step(
             agent_obs["position"] = obs.position[:, i]
         if arrived is not None:
             agent_obs["arrived"] = arrived[:, i]
+        if wants_last:
+            agent_obs["last_move"] = last_moves[:, i]  # type: ignore[index]
         batch = observation_tensors(agent_obs, size)
         agent = torch.zeros(len(batch), len(policies))
         agent[:, i] = 1.0
@@ -134,6 +144,7 @@ class PolicyAgent:
     def reset(self, layout: Any, infos: dict[str, dict[str, Any]]) -> None:
         self.hidden = [p.initial_state(1) for p in self.policies]
         self.sent: list[Tensor] | None = None
+        self.last_moves = np.full((1, len(self.policies)), -1)
 
     @torch.no_grad()
     def act(
@@ -144,15 +155,16 @@ class PolicyAgent:
             [[bool(infos.get(a, {}).get("reached_goal", False)) for a in self.agents]]
         )
         outputs = team_step(self.policies, obs, self.hidden, self.sent, self.size, self.generator,
-                            arrived)  # fmt: skip
+                            arrived, self.last_moves)  # fmt: skip
         self.hidden = [out.hidden for out in outputs]
         actions: dict[str, Any] = {}
-        for agent, out in zip(self.agents, outputs, strict=True):
+        for i, (agent, out) in enumerate(zip(self.agents, outputs, strict=True)):
             if self.greedy:
                 move = int(out.move_logits.argmax(-1).item())
             else:
                 move = int(sample_moves(out.move_logits, self.generator).item())
             actions[agent] = {"move": move}
+            self.last_moves[0, i] = move
             if out.message_bits is not None:
                 actions[agent]["message"] = out.message_bits[0].numpy().astype(np.uint8)
         if outputs[0].message_bits is not None:

@@ -42,6 +42,7 @@ def play_chunk(
     returns = np.zeros((copies, n))
     collisions = np.zeros(copies)
     moves = np.zeros((copies, n), np.int64)
+    last_moves = np.full((copies, n), -1)
     bits = np.zeros((copies, n, config.comm_bits), np.uint8) if config.comm_bits else None
     rows: list[dict[str, float] | None] = [None] * copies
     live = np.arange(copies)
@@ -52,7 +53,7 @@ def play_chunk(
         outputs = team_step(
             policies, obs.take(live), [None if h is None else h[index] for h in hidden],
             None if sent is None else [s[index] for s in sent], config.size, generator,
-            arrived[live],
+            arrived[live], last_moves[live],
         )  # fmt: skip
         if greedy:
             chosen = torch.stack([o.move_logits.argmax(-1) for o in outputs], 1)
@@ -72,6 +73,7 @@ def play_chunk(
                 rows[b] = _episode_row(step, int(b), returns[b], collisions[b])
         ended = step.terminated | step.truncated
         arrived = step.reached_goal & ~ended[:, None]
+        last_moves = np.where(ended[:, None], -1, moves)
         for i, o in enumerate(outputs):
             if o.hidden is not None:
                 hidden[i][index] = o.hidden

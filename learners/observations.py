@@ -3,7 +3,9 @@
 One agent's observation is ``{"tiles": int8 (view, view), "messages": uint8 (N-1, bits),
 "position": int16 (2,)}`` (the last two only when the env has them, see
 ``mjnav.spaces``), plus an optional ``"arrived"`` bool the acting code adds from the
-env's ``reached_goal`` (an agent knows it was paid for arriving). ``observation_tensors`` accepts one such dict, a dict of the same
+env's ``reached_goal`` (an agent knows it was paid for arriving) and an optional
+``"last_move"`` int (the agent's previous move, -1 at the start of an episode), which
+the acting code keeps for policies with ``observe_last_move``. ``observation_tensors`` accepts one such dict, a dict of the same
 arrays with a leading batch axis, or a list of single dicts, and always returns a batch.
 """
 
@@ -17,6 +19,9 @@ import torch
 from torch import Tensor
 
 from mjnav.graph import node_features
+from mjnav.maze import MOVES
+
+N_MOVES = len(MOVES)
 
 
 @dataclass(frozen=True)
@@ -33,6 +38,8 @@ class ObservationBatch:
     """(B, 1) 1.0 where the agent already waits on the goal; None reads as not arrived."""
     agent: Tensor | None = None
     """(B, n_agents) one-hot id of the agent (read by shared-parameter policies)."""
+    last_move: Tensor | None = None
+    """(B, 4) one-hot previous move (all zeros at the start of an episode), or None."""
 
     def __len__(self) -> int:
         return self.features.shape[0]
@@ -91,4 +98,16 @@ def observation_tensors(
     arrived_tensor = None
     if arrived is not None:
         arrived_tensor = torch.from_numpy(arrived.reshape(len(arrived), 1).astype(np.float32))
-    return ObservationBatch(features, message_tensor, position_tensor, arrived_tensor)
+    last = batched("last_move")
+    last_tensor = None
+    if last is not None:
+        last = last.reshape(len(last)).astype(np.int64)
+        if ((last < -1) | (last >= N_MOVES)).any():
+            raise ValueError(
+                f"last_move holds {sorted(set(last.tolist()))}: expected moves 0..{N_MOVES - 1} "
+                "or -1 (none yet)"
+            )
+        eye = np.eye(N_MOVES + 1, N_MOVES, dtype=np.float32)  # row N_MOVES (index -1): zeros
+        last_tensor = torch.from_numpy(eye[last])
+    return ObservationBatch(features, message_tensor, position_tensor, arrived_tensor,
+                            last_move=last_tensor)  # fmt: skip

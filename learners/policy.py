@@ -5,6 +5,7 @@ Each agent owns one ``AgentPolicy`` (independent parameters, as in the paper)::
     ObservationBatch ─► perception: GraphEncoder (R-GCN → abstractor → R-GCN → readout,
                         see ``learners.abstractors``) or FlatEncoder (MLP on the tiles)
                      ─► inputs = readout ⊕ received bits ⊕ position ⊕ arrived flag
+                                 (⊕ agent id ⊕ previous move, when configured)
                      ├► physical network:      torso ─► GRU ─► 4 move logits, V
                      └► communication network: torso ─► GRU ─► 2^bits symbol logits, V
 
@@ -47,12 +48,11 @@ from torch import Tensor, nn
 
 from learners.abstractors import ABSTRACTORS, make_abstractor
 from learners.gumbel import bit_table, gumbel_softmax_st, straight_through, symbols_to_bits
-from learners.observations import ObservationBatch
+from learners.observations import N_MOVES, ObservationBatch
 from learners.rgcn import RGCN
 from mjnav.graph import resolve_relations, view_adjacency
 from mjnav.tiles import N_TILE_CLASSES
 
-N_MOVES = 4
 CORES = ("gru", "none")
 ENCODERS = ("rgcn", "flat")
 READOUTS = ("flat", "pool")
@@ -113,6 +113,13 @@ class PolicyConfig:
     """Separate torso and GRU for the physical and the communication actions (the paper's)."""
     flat_hidden: int = 256
     """Width of the ``flat`` encoder's hidden layer."""
+    observe_last_move: bool = False
+    """Feed the agent's previous move (one-hot, zeros at an episode's start) to its
+    torso. A feed-forward policy cannot otherwise tell which way it was going, so it
+    cannot keep a heading through a corridor or avoid stepping back; with it, the flat
+    encoder's held-out team success at 1.5M steps went from 0.37 to 0.74 (timeouts
+    0.63 → 0.26; issue 9). Not in the paper, whose inputs are the view graph and the
+    messages."""
     share_parameters: bool = False
     """One network for every agent, told apart by a one-hot agent id among its inputs
     (execution stays decentralised: each agent still acts on its own observation and
@@ -283,6 +290,8 @@ class AgentPolicy(nn.Module):
             inputs += 2
         if config.share_parameters:
             inputs += config.n_agents
+        if config.observe_last_move:
+            inputs += N_MOVES
         symbols = 2**config.comm_bits
         if config.networks == 2:
             self.trunks = nn.ModuleList([Trunk(inputs, config, [N_MOVES]),
@@ -325,6 +334,10 @@ class AgentPolicy(nn.Module):
             if obs.agent is None:
                 raise ValueError("a shared policy needs the agent id (ObservationBatch.agent)")
             parts.append(obs.agent)
+        if self.config.observe_last_move:
+            if obs.last_move is None:
+                raise ValueError("the policy observes its last move but the batch has none")
+            parts.append(obs.last_move)
         return torch.cat(parts, dim=-1)
 
     def forward(

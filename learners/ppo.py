@@ -52,7 +52,8 @@ def replay(
     steps = []
     for t, obs in enumerate(rollout.observations):
         arrived = ~rollout.active[t][copies]
-        outputs = team_step(policies, obs.take(copies), hidden, sent, size, arrived=arrived)
+        outputs = team_step(policies, obs.take(copies), hidden, sent, size, arrived=arrived,
+                            last_moves=rollout.last_moves[t][copies])  # fmt: skip
         done = rollout.terminated[t][copies] | rollout.truncated[t][copies]
         alive = torch.from_numpy(~done).float()[:, None]
         hidden = [None if o.hidden is None else o.hidden * alive for o in outputs]
@@ -164,7 +165,7 @@ def ppo_rollout(
     with torch.no_grad():
         rollout = collect(local, env, state, cfg.t_max)
         last = team_step(local, state.obs, state.hidden, state.sent, spec.env.size,
-                         arrived=state.arrived)  # fmt: skip
+                         arrived=state.arrived, last_moves=state.last_moves)  # fmt: skip
     targets = rollout_targets(rollout, last, state, spec)
     rng = np.random.default_rng(int(torch.randint(0, 2**31, ()).item()))
     info: dict[str, float] = {}

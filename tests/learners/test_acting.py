@@ -94,3 +94,39 @@ def test_truncated_copies_bootstrap_from_their_final_observation():
     final = rollout.final_values[-1]
     assert (final[truncated].abs() > 0).all()
     assert (final[~truncated] == 0).all() and all((v == 0).all() for v in rollout.final_values[:-1])
+
+
+def test_the_last_move_reaches_the_policy_and_collect_carries_it():
+    """team_step feeds the previous move; collect() keeps it per copy, -1 after a reset."""
+    import dataclasses
+
+    from learners.a3c_config import TrainSpec
+    from learners.a3c_worker import collect, start_worker
+
+    torch.manual_seed(0)
+    config = dataclasses.replace(POLICY, observe_last_move=True)
+    policies = make_policies(config).eval()  # greedy abstraction and messages: no noise
+    env = BatchGridWorld(ENV, num_envs=2)
+    obs = env.reset(0)
+    hidden = [p.initial_state(2) for p in policies]
+    with torch.no_grad():
+        start = team_step(policies, obs, hidden, None, ENV.size)
+        moved = team_step(policies, obs, hidden, None, ENV.size,
+                          last_moves=np.array([[1, 3], [0, 2]]))  # fmt: skip
+        again = team_step(policies, obs, hidden, None, ENV.size, last_moves=np.full((2, 2), -1))
+    assert not torch.allclose(start[0].move_logits, moved[0].move_logits)
+    assert torch.equal(start[0].move_logits, again[0].move_logits)  # -1: nothing moved yet
+
+    env_cfg = NavConfig(size=7, density=0.0, max_steps=3)
+    spec = TrainSpec.build(env_cfg, {"abstractor": "none", "encoder_layers": 1, "hidden": 8,
+                                     "core_size": 8, "head_hidden": 8, "observe_last_move": True},
+                           {"envs_per_worker": 4, "t_max": 4})  # fmt: skip
+    env, local, state = start_worker(spec, 0)
+    with torch.no_grad():
+        rollout = collect(local, env, state, 4)
+    assert (rollout.last_moves[0] == -1).all()
+    for t in range(1, 4):
+        done = rollout.terminated[t - 1] | rollout.truncated[t - 1]
+        expected = np.where(done[:, None], -1, rollout.moves[t - 1].numpy())
+        assert np.array_equal(rollout.last_moves[t], expected)
+    assert (rollout.last_moves[3][rollout.truncated[2]] == -1).all()  # max_steps 3 cut them

@@ -13,16 +13,19 @@ from mjnav.config import NavConfig
 
 
 @pytest.mark.parametrize(
-    ("abstractor", "core", "size", "density"),
+    ("abstractor", "core", "size", "density", "last_move"),
     [
-        ("none", "none", 7, 0.15),
-        ("mlp", "none", 7, 0.15),
-        ("none", "gru", 7, 0.15),
-        ("none", "gru", 5, 0.0),
+        ("none", "none", 7, 0.15, False),
+        ("mlp", "none", 7, 0.15, True),
+        ("none", "gru", 7, 0.15, False),
+        ("none", "gru", 5, 0.0, False),
+        ("none", "none", 5, 0.0, True),
     ],  # fmt: skip
 )
-def test_greedy_batch_evaluation_equals_the_sequential_one(abstractor, core, size, density):
-    # Seed 5 gives the 5×5 case an untrained policy of which one episode ends early.
+def test_greedy_batch_evaluation_equals_the_sequential_one(
+    abstractor, core, size, density, last_move
+):
+    # Seed 5 gives the 5×5 GRU case an untrained policy of which one episode ends early.
     torch.manual_seed(5 if size == 5 else 0)
     env_cfg = NavConfig(size=size, density=density, max_steps=30, comm_bits=3)
     spec = TrainSpec.build(
@@ -34,6 +37,7 @@ def test_greedy_batch_evaluation_equals_the_sequential_one(abstractor, core, siz
             "core_size": 16,
             "head_hidden": 16,
             "core": core,
+            "observe_last_move": last_move,
         },
     )
     policies = make_policies(spec.policy).eval()
@@ -43,7 +47,7 @@ def test_greedy_batch_evaluation_equals_the_sequential_one(abstractor, core, siz
         env, PolicyAgent(policies, env.possible_agents, env_cfg.size, True), 12, seed=40
     )
     assert batched == sequential
-    if size == 5:  # copies finish at different steps: the evaluator ran on a shrinking subset
+    if size == 5 and core == "gru":  # episodes of uneven length: the evaluated subset shrank
         assert batched["episode_length"].ci95 > 0.0
     assert batched["timeout"].mean > 0.0 or batched["team_success"].mean > 0.0
 

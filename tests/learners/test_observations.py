@@ -51,3 +51,11 @@ def test_errors_name_the_problem(observation):
         observation_tensors([observation, {"tiles": observation["tiles"]}], size=(9, 9))
     with pytest.raises(ValueError, match="empty"):
         observation_tensors([])
+
+
+def test_last_move_is_one_hot_and_none_is_zeros():
+    obs = {"tiles": np.zeros((3, 3, 3), np.int8), "last_move": np.array([2, -1, 0])}
+    batch = observation_tensors(obs)
+    assert batch.last_move.tolist() == [[0, 0, 1, 0], [0, 0, 0, 0], [1, 0, 0, 0]]
+    with pytest.raises(ValueError, match="last_move holds \\[-1, 4\\]"):
+        observation_tensors({"tiles": obs["tiles"][:2], "last_move": np.array([4, -1])})
