@@ -39,7 +39,7 @@ import torch
 import torch.multiprocessing as mp
 from tqdm import tqdm
 
-from learners.a3c_config import A3CConfig, TrainSpec
+from learners.a3c_config import A3CConfig, TrainSpec, training_progress
 from learners.a3c_worker import worker_main
 from learners.batch_eval import evaluate_batch
 from learners.checkpoint import load_checkpoint, save_checkpoint
@@ -182,6 +182,9 @@ class Supervisor:
         # Written by the parent only, read by the workers: no locks a killed worker could hold.
         self.steps = self.ctx.Value("q", state.counters.step, lock=False)
         self.stop = self.ctx.Value("b", 0, lock=False)
+        c = state.counters  # the fraction of the budget spent, for the schedules
+        spent = training_progress(state.spec.a3c, c.step, c.wall_seconds)
+        self.progress = self.ctx.Value("d", spent, lock=False)
         self.conns: dict[int, Any] = {}
         self.procs: dict[int, Any] = {}
         self.last_seen: dict[int, float] = {}
@@ -195,7 +198,7 @@ class Supervisor:
         proc = self.ctx.Process(
             target=worker_main, name=f"a3c-worker-{rank}", daemon=True,
             args=(rank, seed, spec, self.state.models, self.state.optimizer, self.steps,
-                  self.stop, writer),
+                  self.stop, writer, self.progress),
         )  # fmt: skip
         proc.start()
         writer.close()  # the parent keeps the reading end only
@@ -317,6 +320,7 @@ def supervise(
             sup.steps.value = c.step  # what the workers read to stop on budget
             c.episodes += len(payload["episodes"])
             c.wall_seconds = base_wall + time.monotonic() - start
+            sup.progress.value = training_progress(cfg, c.step, c.wall_seconds)
             bar.update(payload["steps"])
             window = (window + payload["episodes"])[-100:]
             log_update(writer, state, payload["losses"], window)

@@ -20,6 +20,7 @@ from mjnav.config import NavConfig, as_dict, from_dict
 ENV_DERIVED = ("view", "n_agents", "comm_bits", "observe_position")
 ALGORITHMS = ("a3c", "ppo")
 ADVANTAGE_NORMS = ("running", "batch", "none")
+LR_SCHEDULES = ("constant", "linear")
 
 
 @dataclass(frozen=True)
@@ -61,12 +62,21 @@ class A3CConfig:
     """Wall-clock budget in minutes (None: only ``total_steps`` ends the run)."""
     lr: float = 1e-4
     """Adam learning rate (the paper's)."""
+    lr_schedule: str = "constant"
+    """``constant``, or ``linear``: the learning rate falls linearly to 0 over the run's
+    budget (``training_progress``: whichever of ``total_steps`` and ``minutes`` is
+    nearer its end). On the paper setting a flat-encoder probe ended at held-out team
+    success 0.81 with a constant rate and 0.96 with the linear one (issue 9): the last
+    policy of a constant-rate run is a noisy point of a still-moving walk."""
     betas: tuple[float, float] = (0.9, 0.999)
     """Adam β1, β2 (the paper's)."""
     eps: float = 1e-8
     """Adam ε (the paper's)."""
     entropy_coef: float = 0.01
-    """Weight of the move policy's entropy bonus."""
+    """Weight of the move policy's entropy bonus (at the start, with ``entropy_coef_end``)."""
+    entropy_coef_end: float | None = None
+    """With a value, the move entropy weight goes linearly from ``entropy_coef`` to it
+    over the run's budget (``training_progress``); None keeps it constant."""
     message_entropy_coef: float = 0.01
     """Weight of the message policy's entropy bonus."""
     value_coef: float = 0.5
@@ -112,6 +122,14 @@ class A3CConfig:
                 raise ValueError(
                     f"{name}={getattr(self, name)!r} is invalid: expected a value in [0, 1]"
                 )
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(
+                f"lr_schedule={self.lr_schedule!r} is invalid: expected one of {LR_SCHEDULES}"
+            )
+        if self.entropy_coef_end is not None and not self.entropy_coef_end >= 0:
+            raise ValueError(
+                f"entropy_coef_end={self.entropy_coef_end!r} is invalid: expected ≥ 0 or None"
+            )
         if self.advantage_norm not in ADVANTAGE_NORMS:
             raise ValueError(
                 f"advantage_norm={self.advantage_norm!r} is invalid: expected one of "
@@ -207,3 +225,26 @@ def abstraction_weight(config: A3CConfig, step: int) -> float:
     if warmup == 0:
         return config.abstraction_coef
     return config.abstraction_coef * min(1.0, max(0.0, (step - warmup) / warmup))
+
+
+def training_progress(config: A3CConfig, step: int, wall_seconds: float) -> float:
+    """How far a run is through its budget, in [0, 1]: the larger of the step fraction
+    and (with ``minutes``) the wall-clock fraction."""
+    done = step / config.total_steps
+    if config.minutes is not None:
+        done = max(done, wall_seconds / (config.minutes * 60.0))
+    return min(1.0, max(0.0, done))
+
+
+def learning_rate(config: A3CConfig, progress: float) -> float:
+    """Adam's learning rate at ``progress`` (see ``lr_schedule``)."""
+    if config.lr_schedule == "linear":
+        return config.lr * (1.0 - progress)
+    return config.lr
+
+
+def entropy_weight(config: A3CConfig, progress: float) -> float:
+    """The move entropy bonus's weight at ``progress`` (see ``entropy_coef_end``)."""
+    if config.entropy_coef_end is None:
+        return config.entropy_coef
+    return config.entropy_coef + (config.entropy_coef_end - config.entropy_coef) * progress

@@ -38,7 +38,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from learners.a3c_config import TrainSpec, abstraction_weight
+from learners.a3c_config import TrainSpec, abstraction_weight, entropy_weight, learning_rate
 from learners.acting import team_step
 from learners.env_batch import make_batch_env
 from learners.evaluate import spl
@@ -90,6 +90,9 @@ class WorkerState:
     global_step: int = 0
     """Decision steps of the whole run so far (set by the worker; drives the
     abstraction warm-up)."""
+    progress: float = 0.0
+    """Fraction of the run's budget spent (``learners.a3c_config.training_progress``,
+    set by the worker; drives the learning-rate and entropy schedules)."""
 
     def detach(self) -> None:
         """Cut the graph at the rollout boundary (truncated backpropagation)."""
@@ -242,6 +245,7 @@ def rollout_loss(
     active = torch.from_numpy(np.stack(rollout.active))  # (T, B, N)
     scaled = scale_advantages(adv, active, state, cfg.advantage_norm)
     abstraction_coef = abstraction_weight(cfg, state.global_step)
+    entropy = entropy_weight(cfg, state.progress)
     total = torch.zeros(())
     info: dict[str, float] = {}
     for i in range(len(policies)):
@@ -253,7 +257,7 @@ def rollout_loss(
             weights, active[..., i],
         )  # fmt: skip
         abstraction = stack(steps, "abstraction_loss").mean()
-        loss = move.total(cfg.value_coef, cfg.entropy_coef) + abstraction_coef * abstraction
+        loss = move.total(cfg.value_coef, entropy) + abstraction_coef * abstraction
         info |= {f"agent{i}_policy": move.policy.item(), f"agent{i}_value": move.value.item(),
                  f"agent{i}_entropy": move.entropy.item(),
                  f"agent{i}_abstraction": abstraction.item()}  # fmt: skip
@@ -333,15 +337,16 @@ def rollout_gradients(
 
 def worker_main(
     rank: int, seed: int, spec: TrainSpec, shared: nn.ModuleList, optimizer: SharedAdam,
-    steps: Any, stop: Any, conn: Any,
+    steps: Any, stop: Any, conn: Any, progress: Any = None,
 ) -> None:  # fmt: skip
     """Process entry point: train until ``stop`` is set or the step budget is spent.
 
-    ``steps`` (the decision steps the parent has counted) and ``stop`` are lock-free
-    shared values that only the parent writes; ``conn`` is this worker's end of a pipe.
+    ``steps`` (the decision steps the parent has counted), ``progress`` (the fraction of
+    the budget spent; None reads as 0) and ``stop`` are lock-free shared values that
+    only the parent writes; ``conn`` is this worker's end of a pipe.
     """
     try:
-        run_worker(rank, seed, spec, shared, optimizer, steps, stop, conn)
+        run_worker(rank, seed, spec, shared, optimizer, steps, stop, conn, progress)
     except Exception:
         conn.send(("error", rank, traceback.format_exc()))
         raise SystemExit(1) from None
@@ -349,7 +354,7 @@ def worker_main(
 
 def run_worker(
     rank: int, seed: int, spec: TrainSpec, shared: nn.ModuleList, optimizer: SharedAdam,
-    steps: Any, stop: Any, conn: Any,
+    steps: Any, stop: Any, conn: Any, progress: Any = None,
 ) -> None:  # fmt: skip
     torch.set_num_threads(1)
     env, local, state = start_worker(spec, seed)
@@ -365,6 +370,9 @@ def run_worker(
         if parent is not None and not parent.is_alive():
             break  # the trainer was killed: do not train on as an orphan
         state.global_step = int(steps.value)
+        state.progress = 0.0 if progress is None else float(progress.value)
+        for group in optimizer.param_groups:  # this process's view of the shared Adam
+            group["lr"] = learning_rate(spec.a3c, state.progress)
         rollout, losses, updates = train_on_rollout(local, env, state, spec, step)
         taken = spec.a3c.t_max * env.num_envs
         payload = {"steps": taken, "updates": updates, "episodes": rollout.episodes,

@@ -27,7 +27,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from learners.a3c_config import TrainSpec, abstraction_weight
+from learners.a3c_config import TrainSpec, abstraction_weight, entropy_weight
 from learners.a3c_worker import (
     Rollout,
     WorkerState,
@@ -82,11 +82,14 @@ def old_log_probs(logits: Tensor, actions: Tensor) -> Tensor:
 
 def minibatch_loss(
     policies: nn.ModuleList, rollout: Rollout, copies: np.ndarray, targets: dict[str, Tensor],
-    spec: TrainSpec, abstraction_coef: float,
+    spec: TrainSpec, abstraction_coef: float, entropy_coef: float | None = None,
 ) -> tuple[Tensor, dict[str, float]]:  # fmt: skip
     """The PPO loss of every agent's two networks on the env copies ``copies``; the
-    abstraction loss weighs ``abstraction_coef`` (``a3c_config.abstraction_weight``)."""
+    abstraction loss weighs ``abstraction_coef`` (``a3c_config.abstraction_weight``),
+    the move entropy ``entropy_coef`` (None: ``spec.a3c.entropy_coef``)."""
     cfg = spec.a3c
+    if entropy_coef is None:
+        entropy_coef = cfg.entropy_coef
     steps = replay(policies, rollout, copies, spec.env.size)
     values = torch.stack([values_of(outputs) for outputs in steps])  # (T, b, N, 2)
     adv, returns = targets["weights"][:, copies], targets["returns"][:, copies]
@@ -102,7 +105,7 @@ def minibatch_loss(
         )  # fmt: skip
         value = 0.5 * (returns[..., i, 0] - values[..., i, 0]).square().mean()
         abstraction = torch.stack([o.abstraction_loss for o in mine]).mean()
-        loss = policy + cfg.value_coef * value - cfg.entropy_coef * entropy
+        loss = policy + cfg.value_coef * value - entropy_coef * entropy
         loss = loss + abstraction_coef * abstraction
         info |= {f"agent{i}_policy": policy.item(), f"agent{i}_value": value.item(),
                  f"agent{i}_entropy": entropy.item(), f"agent{i}_abstraction": abstraction.item()}  # fmt: skip
@@ -178,6 +181,7 @@ def ppo_rollout(
                 targets,
                 spec,
                 abstraction_weight(cfg, state.global_step),
+                entropy_weight(cfg, state.progress),
             )
             local.zero_grad(set_to_none=True)
             loss.backward()

@@ -40,7 +40,7 @@ from tqdm import tqdm
 
 from learners import a3c
 from learners.a3c import RunState, TrainingError
-from learners.a3c_config import TrainSpec
+from learners.a3c_config import TrainSpec, learning_rate, training_progress
 from learners.a3c_worker import rollout_gradients, start_worker
 from mjnav.errors import UserError
 
@@ -145,7 +145,7 @@ class RolloutWorker:
             self.restarted = bool(ray.get_runtime_context().was_current_actor_reconstructed)
 
     def compute_gradients(
-        self, weights: dict[str, np.ndarray], seed: int, step: int = 0
+        self, weights: dict[str, np.ndarray], seed: int, step: int = 0, progress: float = 0.0
     ) -> dict[str, Any]:
         """One rollout from ``weights``: clipped gradients (parameter order), steps, stats.
 
@@ -158,6 +158,7 @@ class RolloutWorker:
             self.seed = seed
         self.local.load_state_dict({k: torch.tensor(v) for k, v in weights.items()})
         self.state.global_step = step  # the run's decision steps, for the abstraction warm-up
+        self.state.progress = progress  # the budget's fraction spent, for the entropy schedule
         rollout, losses = rollout_gradients(self.local, self.env, self.state, self.spec)
         params = list(self.local.parameters())
         losses["grad_norm"] = float(nn.utils.clip_grad_norm_(params, self.spec.a3c.max_grad_norm))
@@ -218,8 +219,10 @@ class RayLearner:
     def submit(self, rank: int) -> None:
         """Send ``rank`` the current global weights with its next task."""
         weights = {k: v.detach().numpy() for k, v in self.state.models.state_dict().items()}
-        step = self.state.counters.step
-        ref = self.actors[rank].compute_gradients.remote(weights, self.seeds[rank], step)
+        c = self.state.counters
+        progress = training_progress(self.state.spec.a3c, c.step, c.wall_seconds)
+        ref = self.actors[rank].compute_gradients.remote(weights, self.seeds[rank], c.step,
+                                                         progress)  # fmt: skip
         self.pending[ref] = rank
         self.sent_at[rank] = time.monotonic()
 
@@ -329,6 +332,10 @@ class RayLearner:
             raise TrainingError(f"a worker sent {len(grads)} gradients for {len(params)} params")
         for p, g in zip(params, grads, strict=True):
             p.grad = None if g is None else torch.tensor(g)  # a copy: Ray's arrays are read-only
+        c, cfg = self.state.counters, self.state.spec.a3c
+        lr = learning_rate(cfg, training_progress(cfg, c.step, c.wall_seconds))
+        for group in self.state.optimizer.param_groups:
+            group["lr"] = lr
         self.state.optimizer.step()
 
     def shutdown(self) -> None:

@@ -77,8 +77,59 @@ def test_spec_round_trips_and_keeps_policy_in_step_with_the_env():
 
 
 @pytest.mark.parametrize(
-    ("field", "value"), [("workers", 0), ("t_max", -1), ("gamma", 1.5), ("lr", 0.0)]
+    ("field", "value"),
+    [
+        ("workers", 0),
+        ("t_max", -1),
+        ("gamma", 1.5),
+        ("lr", 0.0),
+        ("lr_schedule", "cosine"),
+        ("entropy_coef_end", -0.1),
+    ],  # fmt: skip
 )
 def test_hyperparameters_are_checked(field, value):
     with pytest.raises(ValueError, match=field):
         A3CConfig(**{field: value})
+
+
+def test_schedules_follow_the_nearer_end_of_the_budget():
+    from learners.a3c_config import entropy_weight, learning_rate, training_progress
+
+    cfg = A3CConfig(total_steps=1000, minutes=10.0, lr=1e-3, lr_schedule="linear",
+                    entropy_coef=0.06, entropy_coef_end=0.0)  # fmt: skip
+    assert training_progress(cfg, 250, 60.0) == 0.25  # steps ahead of the clock
+    assert training_progress(cfg, 100, 300.0) == 0.5  # the clock ahead of the steps
+    assert training_progress(cfg, 2000, 0.0) == 1.0
+    assert learning_rate(cfg, 0.0) == 1e-3 and learning_rate(cfg, 1.0) == 0.0
+    assert abs(learning_rate(cfg, 0.25) - 7.5e-4) < 1e-12
+    assert abs(entropy_weight(cfg, 0.5) - 0.03) < 1e-12 and entropy_weight(cfg, 1.0) == 0.0
+    constant = A3CConfig(lr=1e-3, entropy_coef=0.02)
+    assert learning_rate(constant, 0.9) == 1e-3 and entropy_weight(constant, 0.9) == 0.02
+
+
+def test_the_entropy_schedule_reaches_the_loss():
+    """rollout_loss weighs the move entropy by the schedule at the worker's progress."""
+    import torch
+
+    from learners.a3c_worker import collect, rollout_loss, start_worker
+
+    spec = TrainSpec.build(
+        NavConfig(size=7, max_steps=20),
+        {"abstractor": "none", "encoder_layers": 1, "hidden": 8, "core_size": 8, "head_hidden": 8},
+        {
+            "envs_per_worker": 2,
+            "t_max": 4,
+            "entropy_coef": 0.5,
+            "entropy_coef_end": 0.0,
+            "advantage_norm": "none",
+        },
+    )
+    env, local, state = start_worker(spec, 0)
+    with torch.no_grad():
+        rollout = collect(local, env, state, 4)
+        state.progress = 0.0
+        start, info = rollout_loss(local, rollout, state, spec)
+        state.progress = 1.0
+        end, _ = rollout_loss(local, rollout, state, spec)
+    entropies = sum(info[f"agent{i}_entropy"] for i in range(2))
+    assert abs(float(end - start) - 0.5 * entropies) < 1e-4
