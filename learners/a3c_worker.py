@@ -271,6 +271,8 @@ def rollout_loss(
             info[f"agent{i}_message_entropy"] = message.entropy.item()
         total = total + loss
     info["total"] = total.item()
+    info["entropy_coef"] = entropy  # the schedules' values, for TensorBoard
+    info["lr"] = learning_rate(cfg, state.progress)
     return total, info
 
 
