@@ -17,6 +17,8 @@ copy() {  # copy a run's report and plots (not checkpoints or videos) into resul
 mjnav run quickstart --quiet && copy quickstart quickstart \
   && mkdir -p results/quickstart/videos && cp runs/quickstart/videos/*.mp4 results/quickstart/videos/
 mjnav run learning_target --quiet && copy learning_target learning_target
+# The side-by-side on the same budget (its mlp variant is learning_target's configuration).
+mjnav run learning_compare --quiet && copy learning_compare learning_compare
 mjnav run learning_target --set policy.encoder=flat --set policy.abstractor=none \
   --set train.minutes=10 --set train.eval_every=2000000 --out runs/learning_target_flat --quiet \
   && copy learning_target_flat learning_target_flat
