@@ -339,13 +339,13 @@ def rollout_gradients(
 
 def worker_main(
     rank: int, seed: int, spec: TrainSpec, shared: nn.ModuleList, optimizer: SharedAdam,
-    steps: Any, stop: Any, conn: Any, progress: Any = None,
+    steps: Any, stop: Any, conn: Any, progress: Any,
 ) -> None:  # fmt: skip
     """Process entry point: train until ``stop`` is set or the step budget is spent.
 
     ``steps`` (the decision steps the parent has counted), ``progress`` (the fraction of
-    the budget spent; None reads as 0) and ``stop`` are lock-free shared values that
-    only the parent writes; ``conn`` is this worker's end of a pipe.
+    the budget spent) and ``stop`` are lock-free shared values that only the parent
+    writes; ``conn`` is this worker's end of a pipe.
     """
     try:
         run_worker(rank, seed, spec, shared, optimizer, steps, stop, conn, progress)
@@ -356,7 +356,7 @@ def worker_main(
 
 def run_worker(
     rank: int, seed: int, spec: TrainSpec, shared: nn.ModuleList, optimizer: SharedAdam,
-    steps: Any, stop: Any, conn: Any, progress: Any = None,
+    steps: Any, stop: Any, conn: Any, progress: Any,
 ) -> None:  # fmt: skip
     torch.set_num_threads(1)
     env, local, state = start_worker(spec, seed)
@@ -372,7 +372,7 @@ def run_worker(
         if parent is not None and not parent.is_alive():
             break  # the trainer was killed: do not train on as an orphan
         state.global_step = int(steps.value)
-        state.progress = 0.0 if progress is None else float(progress.value)
+        state.progress = float(progress.value)
         for group in optimizer.param_groups:  # this process's view of the shared Adam
             group["lr"] = learning_rate(spec.a3c, state.progress)
         rollout, losses, updates = train_on_rollout(local, env, state, spec, step)

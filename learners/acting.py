@@ -44,18 +44,14 @@ def team_step(
         size: maze (H, W), to scale positions.
         arrived: bool (B, N) agents already waiting on the goal; None: nobody has.
         last_moves: int (B, N) every agent's previous move, -1 where an episode has just
-            begun; None: the first step everywhere. Read by policies with
-            ``observe_last_move``.
+            begun; None: the first step everywhere (policies with ``observe_last_move``
+            then read no previous move).
     """
     relayed: list[Tensor | None] = [None] * len(policies)
     if obs.messages is not None and sent_bits is not None:
         received = torch.from_numpy(obs.messages).float().transpose(0, 1)  # (N, B, N-1, bits)
         relayed = list(relay(sent_bits, received))
     batches = []
-    wants_last = any(getattr(p, "config", None) is not None and p.config.observe_last_move
-                     for p in policies)  # fmt: skip
-    if wants_last and last_moves is None:
-        last_moves = np.full((obs.tiles.shape[0], len(policies)), -1)
     for i in range(len(policies)):
         agent_obs: dict[str, np.ndarray] = {"tiles": obs.tiles[:, i]}
         if obs.messages is not None:
@@ -64,8 +60,8 @@ def team_step(
             agent_obs["position"] = obs.position[:, i]
         if arrived is not None:
             agent_obs["arrived"] = arrived[:, i]
-        if wants_last:
-            agent_obs["last_move"] = last_moves[:, i]  # type: ignore[index]
+        if last_moves is not None:
+            agent_obs["last_move"] = last_moves[:, i]
         batch = observation_tensors(agent_obs, size)
         agent = torch.zeros(len(batch), len(policies))
         agent[:, i] = 1.0

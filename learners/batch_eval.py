@@ -6,7 +6,8 @@ the PettingZoo env), all copies advancing together, so each decision is one batc
 forward pass per agent instead of one per episode. It returns the same metrics with
 the same definitions. Only each copy's first episode counts: the policy runs on the
 copies still in it, and a copy that has finished steps on with move 0 (it resets
-itself; nothing it does is read) until the slowest copy is done. Episodes go in chunks of ``chunk`` copies to bound memory.
+itself; nothing it does is read) until the slowest copy is done. Episodes go in
+chunks of ``chunk`` copies to bound memory.
 """
 
 from __future__ import annotations
@@ -45,8 +46,9 @@ def play_chunk(
     last_moves = np.full((copies, n), -1)
     bits = np.zeros((copies, n, config.comm_bits), np.uint8) if config.comm_bits else None
     rows: list[dict[str, float] | None] = [None] * copies
-    live = np.arange(copies)
-    while len(live):
+    pending = np.ones(copies, bool)  # still in the first episode
+    while pending.any():
+        live = np.flatnonzero(pending)
         # Only the copies still in their first episode are evaluated; the others step
         # with move 0 and zero bits, and what they do is never read.
         index = torch.from_numpy(live)
@@ -69,8 +71,9 @@ def play_chunk(
         returns += step.rewards
         collisions += step.collisions.sum(axis=1)
         for b in step.done:
-            if rows[b] is None:
+            if pending[b]:
                 rows[b] = _episode_row(step, int(b), returns[b], collisions[b])
+                pending[b] = False
         ended = step.terminated | step.truncated
         arrived = step.reached_goal & ~ended[:, None]
         last_moves = np.where(ended[:, None], -1, moves)
@@ -85,7 +88,6 @@ def play_chunk(
         returns[step.done] = 0.0
         collisions[step.done] = 0.0
         obs = step.obs
-        live = np.array([b for b in range(copies) if rows[b] is None], dtype=np.int64)
     return rows  # type: ignore[return-value]
 
 

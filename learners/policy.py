@@ -334,10 +334,11 @@ class AgentPolicy(nn.Module):
             if obs.agent is None:
                 raise ValueError("a shared policy needs the agent id (ObservationBatch.agent)")
             parts.append(obs.agent)
-        if self.config.observe_last_move:
-            if obs.last_move is None:
-                raise ValueError("the policy observes its last move but the batch has none")
-            parts.append(obs.last_move)
+        if self.config.observe_last_move:  # None: no move yet, as at an episode's start
+            last = (
+                obs.last_move if obs.last_move is not None else readout.new_zeros(len(obs), N_MOVES)
+            )
+            parts.append(last)
         return torch.cat(parts, dim=-1)
 
     def forward(
