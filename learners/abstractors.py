@@ -41,11 +41,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from learners.gumbel import binary_gumbel_st
+from learners import edge_kernels
+from learners.gumbel import binary_gumbel_st, logistic_relaxation
 from learners.rgcn import RGCN
 
 
@@ -63,6 +65,9 @@ class KeptEdges:
     """(batch, E) the kept mask (0/1 forward, straight-through gradients)."""
     num_nodes: int
     num_relations: int
+    mixing: edge_kernels.MixingEdges | None = None
+    """The same structure for the fused kernel of the R-GCN layer that reads the edges
+    (``learners.edge_kernels.mixed_adjacency``); None: that layer uses torch ops."""
 
     def dense(self) -> Tensor:
         """The same graph as dense adjacency (batch, R, N, N)."""
@@ -157,6 +162,18 @@ class EdgeIndex:
     """int64 (E,) index of each scored edge in the flat (P, R) per-pair scores."""
     scored_degree: Tensor
     """float (N,) scored edges at each node, either end (at least 1)."""
+    pairs: edge_kernels.PairEdges
+    """The scored edges grouped by pair, for the fused scoring kernel."""
+    abstraction: edge_kernels.AbstractionEdges
+    """The edges as the fused node-removal kernel reads them."""
+    mixing_node: Tensor
+    """int64 (E + F,) node i of the kept edge list (scored edges, then forced ones)."""
+    mixing_neighbour: Tensor
+    """int64 (E + F,) node j of the kept edge list."""
+    mixing_relation: Tensor
+    """int64 (E + F,) relation of the kept edge list."""
+    mixing: edge_kernels.MixingEdges
+    """The kept edge list's structure for the fused R-GCN mixing."""
 
 
 _EDGE_CACHE: dict[tuple[int, tuple[int, ...], int], tuple[Tensor, EdgeIndex]] = {}
@@ -174,11 +191,24 @@ def edge_index(adjacency: Tensor) -> EdgeIndex:
     touches = (i == n // 2) | (j == n // 2)
     other = torch.where(i == n // 2, j, i)
     si, sj = i[~touches], j[~touches]
+    sr, fr = r[~touches], r[touches]
     pairs, scored_pair = torch.unique(si * n + sj, return_inverse=True)
-    edges = EdgeIndex(flat[~touches], si, sj, r[~touches], other[touches],
-                      r[touches], i[touches], j[touches], pairs // n, pairs % n,
-                      scored_pair * relations + r[~touches],
-                      torch.bincount(torch.cat([si, sj]), minlength=n).clamp_min(1).float())  # fmt: skip
+    degree = torch.bincount(torch.cat([si, sj]), minlength=n).clamp_min(1).float()
+    node, neighbour = torch.cat([si, i[touches]]), torch.cat([sj, j[touches]])
+    relation = torch.cat([sr, fr])
+    as_numpy = lambda t: t.cpu().numpy().astype(np.int64)  # noqa: E731
+    edges = EdgeIndex(
+        flat[~touches], si, sj, sr, other[touches], fr, i[touches], j[touches],
+        pairs // n, pairs % n, scored_pair * relations + sr, degree,
+        edge_kernels.PairEdges.build(pairs // n, pairs % n, sr, scored_pair),
+        edge_kernels.AbstractionEdges(
+            as_numpy(si), as_numpy(sj), as_numpy(sr), as_numpy(other[touches]), as_numpy(fr),
+            degree.double().cpu().numpy(), n, relations,
+        ),
+        node, neighbour, relation,
+        edge_kernels.MixingEdges(as_numpy(node), as_numpy(neighbour), as_numpy(relation), n,
+                                 relations),
+    )  # fmt: skip
     if len(_EDGE_CACHE) > 64:
         _EDGE_CACHE.clear()
     _EDGE_CACHE[key] = (adjacency, edges)
@@ -215,10 +245,22 @@ class MLPAbstractor(nn.Module):
         hidden: width of the scoring MLP's hidden layer (8: its (batch, N, N, hidden)
             activations are the abstractor's largest tensor; 16 cost 1.3× the step).
         tau: Gumbel-softmax temperature of the backward relaxation.
+        fused: run the scoring, the node removal and the next layer's mixing in the
+            fused kernels of ``learners.edge_kernels`` where they can run (CPU tensors,
+            numba installed): the same values and gradients as the torch expressions
+            here, a training step of the paper's policy 2× faster. False: torch only.
     """
 
-    def __init__(self, channels: int, num_relations: int, hidden: int = 8, tau: float = 1.0):
+    def __init__(
+        self,
+        channels: int,
+        num_relations: int,
+        hidden: int = 8,
+        tau: float = 1.0,
+        fused: bool = True,
+    ):
         super().__init__()
+        self.fused = fused
         if not tau > 0:
             raise ValueError(f"tau={tau!r} is invalid: expected a positive temperature")
         self.out_channels = channels
@@ -239,6 +281,9 @@ class MLPAbstractor(nn.Module):
         """Keep logits (batch, E) of the scored edges of ``edges``, in their order."""
         own = self.own(h[:, h.shape[1] // 2])[:, None]  # (batch, 1, hidden)
         target, source = self.target(h) + own, self.source(h)
+        if self.fused and edge_kernels.fused_available(target, source):
+            return edge_kernels.edge_scores(target, source, self.out.weight, self.out.bias,
+                                            edges.pairs)  # fmt: skip
         # index_select, not x[:, index]: its backward is an index_add, not a sorting
         # index_put (which was 20% of a training step).
         pre = target.index_select(1, edges.pair_source) + source.index_select(1, edges.pair_target)
@@ -267,11 +312,21 @@ class MLPAbstractor(nn.Module):
         edges = edge_index(adjacency)
         # Only the scored edges (not touching the agent) are sampled: ~16% of (R, N, N).
         scores = self.edge_scores(h, edges)  # (batch, E)
-        keep = self.keep_mask(scores, generator)
         # A node lives while one of its scored edges is kept (hard 0/1 forward); its
         # gradient is straight-through the mean keep of its scored edges, so the
         # policy's gradient on a node's presence (through the readout and the
         # messages) reaches its edges' scores.
+        if self.fused and edge_kernels.fused_available(scores):
+            with torch.no_grad():  # the draw of binary_gumbel_st: the same decisions
+                soft = logistic_relaxation(scores, self.tau, generator) if self.training \
+                    else (scores > 0).to(scores.dtype)  # fmt: skip
+            weight, node_mask, loss = edge_kernels.abstract_edges(
+                scores, soft, self.tau, edges.abstraction
+            )
+            kept = KeptEdges(edges.mixing_node, edges.mixing_neighbour, edges.mixing_relation,
+                             weight, n, self.num_relations, edges.mixing)  # fmt: skip
+            return AbstractedGraph(h, None, node_mask, loss, kept)
+        keep = self.keep_mask(scores, generator)
         ends = torch.cat([edges.source, edges.target])
         kept_ends = h.new_zeros(batch, n).index_add(1, ends, torch.cat([keep, keep], 1))
         mean_keep = kept_ends / edges.scored_degree
@@ -287,16 +342,13 @@ class MLPAbstractor(nn.Module):
         squares.index_add_(1, edges.scored_relation, keep.square())
         squares.index_add_(1, edges.forced_relation, forced.square())
         loss = (squares + 1e-12).sqrt().sum(-1).mean()
-        kept = KeptEdges(
-            torch.cat([edges.source, edges.forced_source]),
-            torch.cat([edges.target, edges.forced_target]),
-            torch.cat([edges.scored_relation, edges.forced_relation]),
-            torch.cat([keep, forced], dim=1), n, self.num_relations,
-        )  # fmt: skip
+        kept = KeptEdges(edges.mixing_node, edges.mixing_neighbour, edges.mixing_relation,
+                         torch.cat([keep, forced], dim=1), n, self.num_relations)  # fmt: skip
         return AbstractedGraph(h, None, node_mask, loss, kept)
 
     def extra_repr(self) -> str:
-        return f"channels={self.out_channels}, num_relations={self.num_relations}, tau={self.tau}"
+        return (f"channels={self.out_channels}, num_relations={self.num_relations}, "
+                f"tau={self.tau}, fused={self.fused}")  # fmt: skip
 
 
 class RGAEAbstractor(nn.Module):

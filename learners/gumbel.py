@@ -46,20 +46,31 @@ def gumbel_softmax_st(
     return straight_through(torch.softmax(noisy / tau, dim=-1))
 
 
-def binary_gumbel_st(
+def logistic_relaxation(
     scores: Tensor, tau: float = 1.0, generator: torch.Generator | None = None
 ) -> Tensor:
-    """Hard straight-through keep (1) / drop (0) decisions from keep-vs-drop scores.
+    """``sigmoid((scores + ℓ) / tau)``, ℓ ~ Logistic(0, 1): the relaxed keep-vs-drop sample.
 
-    The same estimator as ``gumbel_softmax_st`` on the logits (score, 0), computed
-    without the pair axis: the difference of two Gumbels is Logistic(0, 1), so the
-    keep probability is sigmoid(score) and the relaxation sigmoid((score + ℓ) / tau).
+    The difference of two Gumbels is Logistic(0, 1), so this is the Gumbel-softmax of
+    the logits (score, 0) without the pair axis; it exceeds 0.5 with probability
+    sigmoid(score).
     """
     if not tau > 0:
         raise ValueError(f"tau={tau!r} is invalid: expected a positive temperature")
     u = torch.rand(scores.shape, generator=generator, dtype=scores.dtype, device=scores.device)
     logistic = torch.log(u + _TINY) - torch.log1p(-u + _TINY)
-    soft = torch.sigmoid((scores + logistic) / tau)
+    return torch.sigmoid((scores + logistic) / tau)
+
+
+def binary_gumbel_st(
+    scores: Tensor, tau: float = 1.0, generator: torch.Generator | None = None
+) -> Tensor:
+    """Hard straight-through keep (1) / drop (0) decisions from keep-vs-drop scores.
+
+    The same estimator as ``gumbel_softmax_st`` on the logits (score, 0): forward 1
+    where ``logistic_relaxation`` exceeds 0.5, backward its gradient.
+    """
+    soft = logistic_relaxation(scores, tau, generator)
     hard = (soft > 0.5).to(soft.dtype)
     return hard - soft.detach() + soft
 

@@ -28,6 +28,8 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
+from learners import edge_kernels
+
 ACTIVATIONS: dict[str, Callable[[Tensor], Tensor]] = {
     "relu": torch.relu,
     "tanh": torch.tanh,
@@ -175,22 +177,28 @@ class RGCNLayer(nn.Module):
             out = out + self.bias
         return out if self.activation is None else ACTIVATIONS[self.activation](out)
 
-    def propagate_edges(self, h: Tensor, edges: Any, inverse_degree: Tensor) -> Tensor:
+    def propagate_edges(self, h: Tensor, edges: Any, inverse_degree: Tensor | None) -> Tensor:
         """The layer on per-graph weighted edge lists (``learners.abstractors.KeptEdges``).
 
         h (batch, N, in); ``inverse_degree`` (batch, N·R) is 1 / c_{i,r} of the kept
-        edges (``edge_inverse_degree``). The basis-mixed adjacency (batch, N, B·N) is
+        edges (``edge_inverse_degree``; None when ``fused_mixing(edges, h)``: the kernel
+        takes the degrees itself). The basis-mixed adjacency (batch, N, B·N) is
         scattered from the E edges (E·B values per graph instead of a (N, N, R) dense
         mask), then one batched matmul aggregates.
         """
         batch, n = h.shape[0], h.shape[1]
         b, r = self.num_bases, self.num_relations
-        slot = edges.node * r + edges.relation  # (E,)
-        coef = (edges.weight * inverse_degree.index_select(1, slot)).unsqueeze(-1)
-        coef = coef * self.comp.index_select(0, edges.relation)  # (batch, E, B)
-        k = torch.arange(b, device=h.device)
-        flat = ((edges.node[:, None] * b + k) * n + edges.neighbour[:, None]).flatten()
-        mixed = coef.new_zeros(batch, n * b * n).index_add(1, flat, coef.flatten(1))
+        if fused_mixing(edges, h):
+            mixed = edge_kernels.mixed_adjacency(edges.weight, self.comp, edges.mixing)
+        else:
+            if inverse_degree is None:
+                inverse_degree = edge_inverse_degree(edges)
+            slot = edges.node * r + edges.relation  # (E,)
+            coef = (edges.weight * inverse_degree.index_select(1, slot)).unsqueeze(-1)
+            coef = coef * self.comp.index_select(0, edges.relation)  # (batch, E, B)
+            k = torch.arange(b, device=h.device)
+            flat = ((edges.node[:, None] * b + k) * n + edges.neighbour[:, None]).flatten()
+            mixed = coef.new_zeros(batch, n * b * n).index_add(1, flat, coef.flatten(1))
         projected = torch.matmul(h.unsqueeze(1), self.bases)  # (batch, B, N, out)
         out = mixed.view(batch, n, b * n) @ projected.flatten(1, 2) + h @ self.root
         if self.bias is not None:
@@ -234,6 +242,13 @@ class RGCNLayer(nn.Module):
             f"num_bases={self.num_bases}, bias={self.bias is not None}, "
             f"activation={self.activation}"
         )
+
+
+def fused_mixing(edges: Any, h: Tensor) -> bool:
+    """Whether a weighted edge list is mixed by ``learners.edge_kernels`` (its abstractor
+    asked for it and the tensors allow it)."""
+    mixing = getattr(edges, "mixing", None)
+    return mixing is not None and edge_kernels.fused_available(h, edges.weight)
 
 
 def edge_inverse_degree(edges: Any) -> Tensor:
@@ -316,7 +331,7 @@ class RGCN(nn.Module):
         """h (batch, N, in) → (batch, N, out) on adjacency (batch, R, N, N), shared
         (R, N, N), or per-graph weighted edges (``learners.abstractors.KeptEdges``)."""
         if not isinstance(adjacency, Tensor):  # a per-graph weighted edge list
-            inverse_degree = edge_inverse_degree(adjacency)
+            inverse_degree = None if fused_mixing(adjacency, h) else edge_inverse_degree(adjacency)
             for k, layer in enumerate(self.layers):
                 h = self._update(k, h, layer.propagate_edges(h, adjacency, inverse_degree))
             return h
