@@ -110,6 +110,7 @@ def forward_rate(case: Case, seconds: float) -> float:
     obs = env.reset(0)
     policies = make_policies(spec.policy)
     hidden = [p.initial_state(copies) for p in policies]
+    team_step(policies, obs, hidden, None, config.size)  # warm-up: numba loads its kernels
     steps, start = 0, time.perf_counter()
     while time.perf_counter() - start < seconds:
         outputs = team_step(policies, obs, hidden, None, config.size)

@@ -288,7 +288,10 @@ class MLPAbstractor(nn.Module):
         # index_put (which was 20% of a training step).
         pre = target.index_select(1, edges.pair_source) + source.index_select(1, edges.pair_target)
         per_pair = self.out(torch.relu(pre))  # (batch, P, R)
-        return per_pair.flatten(1).index_select(1, edges.scored_score)
+        scores = per_pair.flatten(1).index_select(1, edges.scored_score)
+        # edge-major in memory, as the fused kernel's: the Gumbel noise is drawn in memory
+        # order, so both paths draw the same noise for the same edge
+        return scores.t().contiguous().t()
 
     def keep_mask(self, scores: Tensor, generator: torch.Generator | None) -> Tensor:
         """Hard 0/1 keep decisions with straight-through gradients, shaped like ``scores``."""

@@ -103,20 +103,25 @@ def _scores_forward(
     col: Array,
     out: Array,
 ) -> None:  # pragma: no cover - numba
-    batch, hidden = t.shape[0], t.shape[2]
-    x = np.empty(hidden, t.dtype)
-    for b in range(batch):
-        for p in range(pi.shape[0]):
-            i, j = pi[p], pj[p]
+    # Feature-major t, s (N, hidden, batch) and edge-major out (E, batch): the batch is
+    # the innermost loop everywhere, so every loop is a vector operation over the batch
+    # (3.5× faster than vectorising over the 8 hidden units).
+    hidden, batch = t.shape[1], t.shape[2]
+    x = np.empty((hidden, batch), t.dtype)
+    for p in range(pi.shape[0]):
+        i, j = pi[p], pj[p]
+        for k in range(hidden):
+            for b in range(batch):
+                v = t[i, k, b] + s[j, k, b]
+                x[k, b] = v if v > 0 else 0.0
+        for q in range(start[p], start[p + 1]):
+            r, c = rel[q], col[q]
+            for b in range(batch):
+                out[c, b] = bias[r]
             for k in range(hidden):
-                v = t[b, i, k] + s[b, j, k]
-                x[k] = v if v > 0 else 0.0
-            for q in range(start[p], start[p + 1]):
-                r = rel[q]
-                acc = bias[r]
-                for k in range(hidden):
-                    acc += w[r, k] * x[k]
-                out[b, col[q]] = acc
+                weight = w[r, k]
+                for b in range(batch):
+                    out[c, b] += weight * x[k, b]
 
 
 def _scores_backward(
@@ -134,37 +139,41 @@ def _scores_backward(
     gw: Array,
     gb: Array,
 ) -> None:  # pragma: no cover - numba
-    batch, hidden = t.shape[0], t.shape[2]
-    edges = rel.shape[0]
-    x = np.empty(hidden, t.dtype)
-    gx = np.empty(hidden, t.dtype)
-    # Per-edge accumulators of the weight gradient: summing straight into gw[r] would
-    # make every edge wait on the previous edge of its relation.
-    acc_w = np.zeros((edges, hidden), t.dtype)
-    acc_b = np.zeros(edges, t.dtype)
-    for b in range(batch):
-        for p in range(pi.shape[0]):
-            i, j = pi[p], pj[p]
-            for k in range(hidden):
-                v = t[b, i, k] + s[b, j, k]
-                x[k] = v if v > 0 else 0.0
-                gx[k] = 0.0
-            for q in range(start[p], start[p + 1]):
-                r = rel[q]
-                g = grad[b, col[q]]
-                acc_b[q] += g
-                for k in range(hidden):
-                    acc_w[q, k] += g * x[k]
-                    gx[k] += g * w[r, k]
-            for k in range(hidden):
-                d = gx[k] if x[k] > 0 else 0.0  # branch-free: the sign is a coin flip
-                gt[b, i, k] += d
-                gs[b, j, k] += d
-    for q in range(edges):
-        r = rel[q]
-        gb[r] += acc_b[q]
+    # Layouts as the forward; grad (E, batch).
+    hidden, batch = t.shape[1], t.shape[2]
+    x = np.empty((hidden, batch), t.dtype)
+    gx = np.empty((hidden, batch), t.dtype)
+    for p in range(pi.shape[0]):
+        i, j = pi[p], pj[p]
         for k in range(hidden):
-            gw[r, k] += acc_w[q, k]
+            for b in range(batch):
+                v = t[i, k, b] + s[j, k, b]
+                x[k, b] = v if v > 0 else 0.0
+                gx[k, b] = 0.0
+        for q in range(start[p], start[p + 1]):
+            r, c = rel[q], col[q]
+            acc = 0.0
+            for b in range(batch):
+                acc += grad[c, b]
+            gb[r] += acc
+            for k in range(hidden):
+                weight = w[r, k]
+                acc = 0.0
+                for b in range(batch):
+                    g = grad[c, b]
+                    acc += g * x[k, b]
+                    gx[k, b] += g * weight
+                gw[r, k] += acc
+        for k in range(hidden):
+            for b in range(batch):
+                d = gx[k, b] if x[k, b] > 0 else 0.0  # branch-free: the sign is a coin flip
+                gt[i, k, b] += d
+                gs[j, k, b] += d
+
+
+def _feature_major(x: Tensor) -> Tensor:
+    """(batch, N, hidden) → contiguous (N, hidden, batch)."""
+    return x.detach().permute(1, 2, 0).contiguous()
 
 
 class _EdgeScores(torch.autograd.Function):
@@ -172,14 +181,14 @@ class _EdgeScores(torch.autograd.Function):
     def forward(
         ctx: Any, t: Tensor, s: Tensor, w: Tensor, bias: Tensor, pairs: PairEdges
     ) -> Tensor:
-        t, s = t.detach().contiguous(), s.detach().contiguous()
-        out = t.new_empty(t.shape[0], len(pairs.column))
+        t, s = _feature_major(t), _feature_major(s)
+        out = t.new_empty(len(pairs.column), t.shape[2])
         _kernels()["scores_forward"](t.numpy(), s.numpy(), _numpy(w), _numpy(bias),
                                      pairs.pair_source, pairs.pair_target, pairs.start,
                                      pairs.relation, pairs.column, out.numpy())  # fmt: skip
         ctx.save_for_backward(t, s, w.detach())
         ctx.pairs = pairs
-        return out
+        return out.t()
 
     @staticmethod
     def backward(ctx: Any, grad: Tensor) -> tuple[Tensor | None, ...]:
@@ -189,9 +198,9 @@ class _EdgeScores(torch.autograd.Function):
         gb = w.new_zeros(w.shape[0])
         _kernels()["scores_backward"](t.numpy(), s.numpy(), w.numpy(), pairs.pair_source,
                                       pairs.pair_target, pairs.start, pairs.relation,
-                                      pairs.column, _numpy(grad), gt.numpy(), gs.numpy(),
+                                      pairs.column, _numpy(grad.t()), gt.numpy(), gs.numpy(),
                                       gw.numpy(), gb.numpy())  # fmt: skip
-        return gt, gs, gw, gb, None
+        return gt.permute(2, 0, 1), gs.permute(2, 0, 1), gw, gb, None
 
 
 def edge_scores(target: Tensor, source: Tensor, weight: Tensor, bias: Tensor,
@@ -242,34 +251,40 @@ def _abstract_forward(
     dsoft: Array,
     norms: Array,
 ) -> None:  # pragma: no cover - numba
-    batch, scored = soft.shape
+    # Edge-major: soft, keep, dsoft (E, batch), weight (E + F, batch), node_mask (N,
+    # batch), norms (R, batch); the batch loop is innermost and vectorises.
+    scored, batch = soft.shape
     forced = fother.shape[0]
-    nodes = node_mask.shape[1]
-    kept_ends = np.zeros(nodes, np.float64)
-    squares = np.zeros(norms.shape[1], np.float64)
-    for b in range(batch):
-        kept_ends[:] = 0.0
-        for e in range(scored):
-            p = soft[b, e]
+    kept_ends = np.zeros(node_mask.shape, soft.dtype)
+    squares = np.zeros(norms.shape, np.float64)
+    for e in range(scored):
+        i, j = src[e], tgt[e]
+        for b in range(batch):
+            p = soft[e, b]
             hard = 1.0 if p > 0.5 else 0.0
-            dsoft[b, e] = p * (1.0 - p) / tau  # d soft / d score
-            keep[b, e] = hard
-            kept_ends[src[e]] += hard
-            kept_ends[tgt[e]] += hard
-        for n in range(nodes):
-            node_mask[b, n] = 1.0 if kept_ends[n] > 0 else 0.0
-        node_mask[b, centre] = 1.0
-        squares[:] = 0.0
-        for e in range(scored):
-            kept = keep[b, e] * node_mask[b, src[e]] * node_mask[b, tgt[e]]
-            weight[b, e] = kept
-            squares[rel[e]] += kept * kept
-        for f in range(forced):
-            kept = node_mask[b, fother[f]]
-            weight[b, scored + f] = kept
-            squares[frel[f]] += kept * kept
-        for r in range(squares.shape[0]):
-            norms[b, r] = math.sqrt(squares[r] + 1e-12)
+            dsoft[e, b] = p * (1.0 - p) / tau  # d soft / d score
+            keep[e, b] = hard
+            kept_ends[i, b] += hard
+            kept_ends[j, b] += hard
+    for n in range(node_mask.shape[0]):
+        for b in range(batch):
+            node_mask[n, b] = 1.0 if kept_ends[n, b] > 0 else 0.0
+    node_mask[centre, :] = 1.0
+    for e in range(scored):
+        i, j, r = src[e], tgt[e], rel[e]
+        for b in range(batch):
+            kept = keep[e, b] * node_mask[i, b] * node_mask[j, b]
+            weight[e, b] = kept
+            squares[r, b] += kept * kept
+    for f in range(forced):
+        n, r = fother[f], frel[f]
+        for b in range(batch):
+            kept = node_mask[n, b]
+            weight[scored + f, b] = kept
+            squares[r, b] += kept * kept
+    for r in range(norms.shape[0]):
+        for b in range(batch):
+            norms[r, b] = math.sqrt(squares[r, b] + 1e-12)
 
 
 def _abstract_backward(
@@ -289,65 +304,74 @@ def _abstract_backward(
     degree: Array,
     g_scores: Array,
 ) -> None:  # pragma: no cover - numba
-    batch, scored = g_scores.shape
+    # Layouts as the forward; g_weight (E + F, batch), g_mask (N, batch), g_scores (E, batch).
+    scored, batch = g_scores.shape
     forced = fother.shape[0]
-    nodes = degree.shape[0]
-    g_node = np.empty(nodes, np.float64)
+    g_node = np.empty(node_mask.shape, g_scores.dtype)
     scale = g_loss / batch  # the loss is the batch mean of Σ_r ‖A'_r‖_F
-    for b in range(batch):
-        for n in range(nodes):
-            g_node[n] = g_mask[b, n]
-        for f in range(forced):  # forced weight = mask of the other end
-            g_node[fother[f]] += (
-                g_weight[b, scored + f] + scale * weight[b, scored + f] / norms[b, frel[f]]
-            )
-        for e in range(scored):  # kept = keep · mask_i · mask_j
-            i, j = src[e], tgt[e]
-            g_kept = g_weight[b, e] + scale * weight[b, e] / norms[b, rel[e]]
-            mi, mj = node_mask[b, i], node_mask[b, j]
-            g_scores[b, e] = g_kept * mi * mj  # d/d keep so far
-            g_node[i] += g_kept * keep[b, e] * mj
-            g_node[j] += g_kept * keep[b, e] * mi
-        for n in range(nodes):  # mask = alive + (mean keep − its detached value)
-            g_node[n] /= degree[n]
-        for e in range(scored):  # keep = hard + soft − detached soft
-            g_scores[b, e] = (g_scores[b, e] + g_node[src[e]] + g_node[tgt[e]]) * dsoft[b, e]
+    g_node[:] = g_mask
+    for f in range(forced):  # forced weight = mask of the other end
+        n, r = fother[f], frel[f]
+        for b in range(batch):
+            g_node[n, b] += g_weight[scored + f, b] + scale * weight[scored + f, b] / norms[r, b]
+    for e in range(scored):  # kept = keep · mask_i · mask_j
+        i, j, r = src[e], tgt[e], rel[e]
+        for b in range(batch):
+            g_kept = g_weight[e, b] + scale * weight[e, b] / norms[r, b]
+            mi, mj = node_mask[i, b], node_mask[j, b]
+            g_scores[e, b] = g_kept * mi * mj  # d/d keep so far
+            g_node[i, b] += g_kept * keep[e, b] * mj
+            g_node[j, b] += g_kept * keep[e, b] * mi
+    for n in range(g_node.shape[0]):  # mask = alive + (mean keep − its detached value)
+        inverse = 1.0 / degree[n]
+        for b in range(batch):
+            g_node[n, b] *= inverse
+    for e in range(scored):  # keep = hard + soft − detached soft
+        i, j = src[e], tgt[e]
+        for b in range(batch):
+            g_scores[e, b] = (g_scores[e, b] + g_node[i, b] + g_node[j, b]) * dsoft[e, b]
+
+
+def _edge_major(x: Tensor) -> np.ndarray:
+    """A (batch, E) tensor as a contiguous (E, batch) array (no copy when it is one)."""
+    return x.detach().t().contiguous().numpy()
 
 
 class _AbstractEdges(torch.autograd.Function):
     @staticmethod
     def forward(ctx: Any, scores: Tensor, soft: Tensor, tau: float,
                 edges: AbstractionEdges) -> tuple[Tensor, Tensor, Tensor]:  # fmt: skip
-        soft = soft.detach().contiguous()
         batch, scored = soft.shape
-        weight = soft.new_empty(batch, scored + len(edges.forced_other))
-        node_mask = soft.new_empty(batch, edges.num_nodes)
-        keep, dsoft = torch.empty_like(soft), torch.empty_like(soft)
-        norms = soft.new_empty(batch, edges.num_relations)
+        new = lambda *shape: soft.new_empty(*shape)  # noqa: E731
+        keep, dsoft = new(scored, batch), new(scored, batch)
+        weight = new(scored + len(edges.forced_other), batch)
+        node_mask, norms = new(edges.num_nodes, batch), new(edges.num_relations, batch)
         _kernels()["abstract_forward"](
-            soft.numpy(), float(tau), edges.source, edges.target, edges.relation,
+            _edge_major(soft), float(tau), edges.source, edges.target, edges.relation,
             edges.forced_other, edges.forced_relation, edges.num_nodes // 2, keep.numpy(),
             weight.numpy(), node_mask.numpy(), dsoft.numpy(), norms.numpy(),
         )  # fmt: skip
         ctx.save_for_backward(keep, weight, node_mask, dsoft, norms)
         ctx.edges = edges
-        return weight, node_mask, norms.sum(-1).mean()
+        return weight.t(), node_mask.t(), norms.sum(0).mean()
 
     @staticmethod
     def backward(ctx: Any, g_weight: Tensor | None, g_mask: Tensor | None,
                  g_loss: Tensor | None) -> tuple[Tensor | None, ...]:  # fmt: skip
         keep, weight, node_mask, dsoft, norms = ctx.saved_tensors
         edges: AbstractionEdges = ctx.edges
-        g_weight = torch.zeros_like(weight) if g_weight is None else g_weight
-        g_mask = torch.zeros_like(node_mask) if g_mask is None else g_mask
+        g_weight_em = np.zeros(weight.shape, weight.numpy().dtype) if g_weight is None \
+            else _edge_major(g_weight)  # fmt: skip
+        g_mask_em = np.zeros(node_mask.shape, node_mask.numpy().dtype) if g_mask is None \
+            else _edge_major(g_mask)  # fmt: skip
         g_scores = torch.empty_like(keep)
         _kernels()["abstract_backward"](
-            _numpy(g_weight), _numpy(g_mask), 0.0 if g_loss is None else float(g_loss),
-            keep.numpy(), weight.numpy(), node_mask.numpy(), dsoft.numpy(), norms.numpy(),
-            edges.source, edges.target, edges.relation, edges.forced_other,
-            edges.forced_relation, edges.degree, g_scores.numpy(),
+            g_weight_em, g_mask_em, 0.0 if g_loss is None else float(g_loss), keep.numpy(),
+            weight.numpy(), node_mask.numpy(), dsoft.numpy(), norms.numpy(), edges.source,
+            edges.target, edges.relation, edges.forced_other, edges.forced_relation,
+            edges.degree, g_scores.numpy(),
         )  # fmt: skip
-        return g_scores, None, None, None
+        return g_scores.t(), None, None, None
 
 
 def abstract_edges(scores: Tensor, soft: Tensor, tau: float,
@@ -386,17 +410,25 @@ class MixingEdges:
 def _mixing_forward(
     w: Array, comp: Array, node: Array, nb: Array, rel: Array, n: int, degree: Array, out: Array
 ) -> None:  # pragma: no cover - numba
-    batch, edges = w.shape
+    # Edge-major: w (E, batch), degree (N·R, batch), out (N·B·N, batch), batch innermost.
+    edges, batch = w.shape
     relations, bases = comp.shape
-    for b in range(batch):
-        for e in range(edges):
-            degree[b, node[e] * relations + rel[e]] += w[b, e]
-        for e in range(edges):
-            i, r = node[e], rel[e]
-            d = degree[b, i * relations + r]
-            c = w[b, e] / d if d >= 1.0 else w[b, e]  # 1 / max(degree, 1)
-            for k in range(bases):
-                out[b, (i * bases + k) * n + nb[e]] += c * comp[r, k]
+    for e in range(edges):
+        slot = node[e] * relations + rel[e]
+        for b in range(batch):
+            degree[slot, b] += w[e, b]
+    inverse = np.empty(batch, w.dtype)
+    for e in range(edges):
+        i, r = node[e], rel[e]
+        slot = i * relations + r
+        for b in range(batch):
+            d = degree[slot, b]
+            inverse[b] = w[e, b] / d if d >= 1.0 else w[e, b]  # w / max(degree, 1)
+        for k in range(bases):
+            row = (i * bases + k) * n + nb[e]
+            c = comp[r, k]
+            for b in range(batch):
+                out[row, b] += inverse[b] * c
 
 
 def _mixing_backward(
@@ -411,55 +443,60 @@ def _mixing_backward(
     g_w: Array,
     g_comp: Array,
 ) -> None:  # pragma: no cover - numba
-    batch, edges = w.shape
+    # Layouts as the forward; g_out (N·B·N, batch), g_w (E, batch).
+    edges, batch = w.shape
     relations, bases = comp.shape
-    g_inv = np.zeros(n * relations, np.float64)
-    acc = np.zeros((edges, bases), np.float64)  # per edge, so no edge waits on another
-    for b in range(batch):
-        g_inv[:] = 0.0
-        for e in range(edges):
-            i, r = node[e], rel[e]
-            slot = i * relations + r
-            d = degree[b, slot]
-            inv = 1.0 / d if d >= 1.0 else 1.0
-            t = 0.0
-            for k in range(bases):
-                g = g_out[b, (i * bases + k) * n + nb[e]]
-                t += g * comp[r, k]
-                acc[e, k] += g * w[b, e] * inv
-            g_w[b, e] = t * inv
-            g_inv[slot] += t * w[b, e]
-        for e in range(edges):  # d(1 / max(d, 1)) / dd = −1 / d² where d ≥ 1 (torch's clamp)
-            d = degree[b, node[e] * relations + rel[e]]
-            if d >= 1.0:
-                g_w[b, e] -= g_inv[node[e] * relations + rel[e]] / (d * d)
+    g_inv = np.zeros(degree.shape, w.dtype)
+    t = np.empty(batch, w.dtype)
     for e in range(edges):
+        i, r = node[e], rel[e]
+        slot = i * relations + r
+        t[:] = 0.0
         for k in range(bases):
-            g_comp[rel[e], k] += acc[e, k]
+            row = (i * bases + k) * n + nb[e]
+            c = comp[r, k]
+            acc = 0.0
+            for b in range(batch):
+                g = g_out[row, b]
+                t[b] += g * c
+                d = degree[slot, b]
+                acc += g * (w[e, b] / d if d >= 1.0 else w[e, b])
+            g_comp[r, k] += acc
+        for b in range(batch):
+            d = degree[slot, b]
+            g_w[e, b] = t[b] / d if d >= 1.0 else t[b]
+            g_inv[slot, b] += t[b] * w[e, b]
+    for e in range(edges):  # d(1 / max(d, 1)) / dd = −1 / d² where d ≥ 1 (torch's clamp)
+        slot = node[e] * relations + rel[e]
+        for b in range(batch):
+            d = degree[slot, b]
+            if d >= 1.0:
+                g_w[e, b] -= g_inv[slot, b] / (d * d)
 
 
 class _MixedAdjacency(torch.autograd.Function):
     @staticmethod
     def forward(ctx: Any, w: Tensor, comp: Tensor, edges: MixingEdges) -> Tensor:
-        w = w.detach().contiguous()
         batch, n, bases = w.shape[0], edges.num_nodes, comp.shape[1]
-        degree = w.new_zeros(batch, n * edges.num_relations)
-        out = w.new_zeros(batch, n * bases * n)
-        _kernels()["mixing_forward"](w.numpy(), _numpy(comp), edges.node, edges.neighbour,
-                                     edges.relation, n, degree.numpy(), out.numpy())  # fmt: skip
-        ctx.save_for_backward(w, comp.detach(), degree)
+        weights = _edge_major(w)
+        degree = np.zeros((n * edges.num_relations, batch), weights.dtype)
+        out = np.zeros((n * bases * n, batch), weights.dtype)
+        _kernels()["mixing_forward"](weights, _numpy(comp), edges.node, edges.neighbour,
+                                     edges.relation, n, degree, out)  # fmt: skip
+        ctx.save_for_backward(torch.from_numpy(weights), comp.detach(), torch.from_numpy(degree))
         ctx.edges = edges
-        return out.view(batch, n, bases * n)
+        return torch.from_numpy(out).t().reshape(batch, n, bases * n)
 
     @staticmethod
     def backward(ctx: Any, g_out: Tensor) -> tuple[Tensor | None, ...]:
         w, comp, degree = ctx.saved_tensors
         edges: MixingEdges = ctx.edges
         g_w, g_comp = torch.empty_like(w), torch.zeros_like(comp)
-        _kernels()["mixing_backward"](_numpy(g_out).reshape(len(w), -1), w.numpy(), comp.numpy(), edges.node,
-                                      edges.neighbour, edges.relation, edges.num_nodes,
-                                      degree.numpy(), g_w.numpy(), g_comp.numpy())  # fmt: skip
-        return g_w, g_comp, None
+        _kernels()["mixing_backward"](_edge_major(g_out.reshape(len(w.t()), -1)), w.numpy(),
+                                      comp.numpy(), edges.node, edges.neighbour, edges.relation,
+                                      edges.num_nodes, degree.numpy(), g_w.numpy(),
+                                      g_comp.numpy())  # fmt: skip
+        return g_w.t(), g_comp, None
 
 
 def mixed_adjacency(weight: Tensor, comp: Tensor, edges: MixingEdges) -> Tensor:

@@ -15,6 +15,7 @@ import torch
 from torch import Tensor
 
 _TINY = 1e-10  # keeps log(u) and log(-log(u)) finite for u at the edges of [0, 1)
+_LOGIT_EPS = 1e-7  # the logistic noise is clamped to ±16 (u = 0 has probability 2^-24)
 
 
 def gumbel_noise(
@@ -57,9 +58,12 @@ def logistic_relaxation(
     """
     if not tau > 0:
         raise ValueError(f"tau={tau!r} is invalid: expected a positive temperature")
-    u = torch.rand(scores.shape, generator=generator, dtype=scores.dtype, device=scores.device)
-    logistic = torch.log(u + _TINY) - torch.log1p(-u + _TINY)
-    return torch.sigmoid((scores + logistic) / tau)
+    # Drawn in the memory order of ``scores`` (an edge-major view stays edge-major, so
+    # what follows needs no copy); for a contiguous tensor this is torch.rand's draw.
+    u = torch.empty_like(scores).uniform_(generator=generator)
+    logistic = torch.logit(u, _LOGIT_EPS)  # log(u / (1 - u)), u clamped off 0 and 1
+    noisy = scores + logistic
+    return torch.sigmoid(noisy if tau == 1.0 else noisy / tau)
 
 
 def binary_gumbel_st(
