@@ -10,7 +10,8 @@ forms, each with its own layout of the same layer:
 - per graph, dense (batch, R, N, N), possibly a float mask (``propagate``);
 - per graph, a weighted edge list (``learners.abstractors.KeptEdges``, the MLP
   abstractor's output): the mixed adjacency is scattered from the edges
-  (``propagate_edges``).
+  (``propagate_edges``, by a fused kernel of ``learners.edge_kernels`` when the
+  abstractor's edge list carries its structure).
 
 Gradients flow through masks and edge weights, the degree normalisation included.
 
@@ -205,33 +206,34 @@ class RGCNLayer(nn.Module):
             out = out + self.bias
         return out if self.activation is None else ACTIVATIONS[self.activation](out)
 
-    def shared_mixing(self, prepared: PreparedAdjacency) -> Tensor:
-        """(N, B·N) basis-mixed normalised adjacency of a shared graph, index (i, (k, j))."""
-        comp = prepared.inverse_degree.unsqueeze(-1) * self.comp  # (N, R, B)
-        mixed = torch.einsum("ijr,irk->ikj", prepared.relation_last, comp)
-        return mixed.reshape(mixed.shape[0], -1)
+    def shared_mixing(self, normalized: Tensor) -> Tensor:
+        """(B, N, N) basis-mixed normalised adjacency ``M_k = Σ_r a_rk Â_r`` of a shared
+        graph, from its row-normalised (R, N, N) adjacency Â."""
+        r, n = normalized.shape[0], normalized.shape[-1]
+        return (self.comp.t() @ normalized.reshape(r, n * n)).view(self.num_bases, n, n)
 
     def propagate_node_major(self, h: Tensor, mixed: Tensor) -> Tensor:
         """The layer on node-major states h (N, batch, in) of one graph shared by the batch.
 
-        ``mixed`` is ``shared_mixing``'s (N, B·N). Every product is one large matmul:
-        H·V_k for all bases at once laid out (B·N, batch·out), then (N, B·N) by that,
-        so nothing is broadcast or copied per batch element (the batch-major path ran
-        its shared-graph aggregation as a broadcast matmul that copied the adjacency
-        for every graph: 8 layers of it held the paper policy to ~800 steps/s).
+        ``mixed`` is ``shared_mixing``'s (B, N, N). Every product is a plain matmul on
+        contiguous operands: H·V_k (N·batch, out) per basis, then M_k (N, N) by it viewed
+        as (N, batch·out), summed over the bases, so nothing is broadcast, permuted or
+        copied per batch element (the batch-major path ran its shared-graph aggregation
+        as a broadcast matmul that copied the adjacency for every graph: 8 layers of it
+        held the paper policy to ~800 steps/s; one (B·N, batch·out) product of all
+        bases at once needed a broadcast copy of H and cost 13% more).
         """
         n, batch = h.shape[0], h.shape[1]
-        if h.shape[-1] != self.in_channels or mixed.shape != (n, self.num_bases * n):
+        if h.shape[-1] != self.in_channels or mixed.shape != (self.num_bases, n, n):
             raise ValueError(
-                f"expected h (N, batch, {self.in_channels}) and mixing (N, {self.num_bases}·N); "
+                f"expected h (N, batch, {self.in_channels}) and mixing ({self.num_bases}, N, N); "
                 f"got h {tuple(h.shape)}, mixing {tuple(mixed.shape)}"
             )
         flat = h.reshape(n * batch, self.in_channels)
-        projected = torch.matmul(flat, self.bases)  # (B, N·batch, out)
-        aggregated = mixed @ projected.reshape(self.num_bases * n, batch * self.out_channels)
-        out = aggregated.view(n, batch, self.out_channels) + (flat @ self.root).view(
-            n, batch, self.out_channels
-        )
+        out = (flat @ self.root).view(n, batch * self.out_channels)
+        for k in range(self.num_bases):
+            out = out + mixed[k] @ (flat @ self.bases[k]).view(n, batch * self.out_channels)
+        out = out.view(n, batch, self.out_channels)
         if self.bias is not None:
             out = out + self.bias
         return out if self.activation is None else ACTIVATIONS[self.activation](out)
@@ -335,12 +337,14 @@ class RGCN(nn.Module):
             for k, layer in enumerate(self.layers):
                 h = self._update(k, h, layer.propagate_edges(h, adjacency, inverse_degree))
             return h
-        prepared = prepare_adjacency(adjacency)
         if adjacency.dim() == 3:  # one graph for the whole batch: node-major, large matmuls
+            normalized = normalize_adjacency(adjacency)
             h = h.transpose(0, 1)
             for k, layer in enumerate(self.layers):
-                h = self._update(k, h, layer.propagate_node_major(h, layer.shared_mixing(prepared)))
+                mixed = layer.shared_mixing(normalized)
+                h = self._update(k, h, layer.propagate_node_major(h, mixed))
             return h.transpose(0, 1)
+        prepared = prepare_adjacency(adjacency)
         for k, layer in enumerate(self.layers):
             h = self._update(k, h, layer.propagate(h, prepared))
         return h
