@@ -242,8 +242,9 @@ class MLPAbstractor(nn.Module):
     Args:
         channels: size of the R-GCN node states it scores from (and passes on).
         num_relations: R; the output layer has one unit per relation.
-        hidden: width of the scoring MLP's hidden layer (8: its (batch, N, N, hidden)
-            activations are the abstractor's largest tensor; 16 cost 1.3× the step).
+        hidden: width of the scoring MLP's hidden layer (8; on the torch path its
+            (batch, pairs, hidden) activations are the abstractor's largest tensor, and
+            16 cost 1.3× the step; the fused kernel never stores them).
         tau: Gumbel-softmax temperature of the backward relaxation.
         fused: run the scoring, the node removal and the next layer's mixing in the
             fused kernels of ``learners.edge_kernels`` where they can run (CPU tensors,

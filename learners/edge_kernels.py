@@ -6,15 +6,22 @@ a pass over a (batch, edges) or (batch, node pairs, hidden) tensor, and a traini
 step of the paper's policy spent most of its time in those passes: at batch 64 on one
 core, the edge scoring took 24 ms forward and backward, the node removal and kept
 graph with the post R-GCN layer another ~25 ms, against 14 ms for the whole 8-layer
-encoder. The kernels here do the same arithmetic in one loop each, keeping the
-per-pair hidden layer in registers:
+encoder. The kernels here do the same arithmetic in one loop nest each, the batch the
+innermost loop (so each loop is a vector operation over the batch), and never store
+the per-pair hidden layer:
 
 - ``edge_scores``: the scoring MLP's hidden layer relu(t_i + s_j) per node pair and the
   per-relation output units of that pair's edges (``MLPAbstractor.edge_scores``);
+  0.4 ms forward and 1.2 ms backward at batch 64 (the torch path: 12 ms and 12 ms);
 - ``abstract_edges``: the binary straight-through Gumbel decisions, node removal, the
   kept edge weights and the Frobenius loss (``MLPAbstractor.forward``);
 - ``mixed_adjacency``: the basis-mixed, degree-normalised adjacency of weighted edges
   that ``learners.rgcn.RGCNLayer.propagate_edges`` multiplies with.
+
+Together they took the paper's MLP + 6-bit policy from 1,500 to 2,650–3,030 agent-steps/s
+of training on two cores (``mjnav bench train``). Layouts: node states enter the scoring
+feature-major (N, hidden, batch); scores, keep decisions and edge weights are
+edge-major (E, batch) in memory and reach torch as (batch, E) views of it.
 
 Each is a ``torch.autograd.Function`` with a hand-written backward; the torch
 expressions they replace stay in the modules above as the reference (used where
@@ -483,7 +490,9 @@ class _MixedAdjacency(torch.autograd.Function):
         out = np.zeros((n * bases * n, batch), weights.dtype)
         _kernels()["mixing_forward"](weights, _numpy(comp), edges.node, edges.neighbour,
                                      edges.relation, n, degree, out)  # fmt: skip
-        ctx.save_for_backward(torch.from_numpy(weights), comp.detach(), torch.from_numpy(degree))
+        # w itself (not its edge-major array, which may share its memory), so autograd's
+        # version check catches an in-place change before the backward
+        ctx.save_for_backward(w, comp.detach(), torch.from_numpy(degree))
         ctx.edges = edges
         return torch.from_numpy(out).t().reshape(batch, n, bases * n)
 
@@ -491,12 +500,13 @@ class _MixedAdjacency(torch.autograd.Function):
     def backward(ctx: Any, g_out: Tensor) -> tuple[Tensor | None, ...]:
         w, comp, degree = ctx.saved_tensors
         edges: MixingEdges = ctx.edges
-        g_w, g_comp = torch.empty_like(w), torch.zeros_like(comp)
-        _kernels()["mixing_backward"](_edge_major(g_out.reshape(len(w.t()), -1)), w.numpy(),
+        weights = _edge_major(w)
+        g_w, g_comp = np.empty_like(weights), torch.zeros_like(comp)
+        _kernels()["mixing_backward"](_edge_major(g_out.reshape(len(w), -1)), weights,
                                       comp.numpy(), edges.node, edges.neighbour, edges.relation,
-                                      edges.num_nodes, degree.numpy(), g_w.numpy(),
+                                      edges.num_nodes, degree.numpy(), g_w,
                                       g_comp.numpy())  # fmt: skip
-        return g_w.t(), g_comp, None
+        return torch.from_numpy(g_w).t(), g_comp, None
 
 
 def mixed_adjacency(weight: Tensor, comp: Tensor, edges: MixingEdges) -> Tensor:
