@@ -85,17 +85,17 @@ class PairEdges:
     """int64 (E,) the edge's column in the (batch, E) scores."""
 
     @classmethod
-    def build(cls, pair_source: Tensor, pair_target: Tensor, pair_relation: Tensor,
+    def build(cls, pair_source: Tensor, pair_target: Tensor, edge_relation: Tensor,
               edge_pair: Tensor) -> PairEdges:  # fmt: skip
         """From each scored edge's pair index and relation (edge order = score columns)."""
-        edge_pair, pair_relation = edge_pair.cpu(), pair_relation.cpu()
+        edge_pair, edge_relation = edge_pair.cpu(), edge_relation.cpu()
         order = torch.argsort(edge_pair, stable=True)
         counts = torch.bincount(edge_pair, minlength=len(pair_source))
         start = torch.zeros(len(pair_source) + 1, dtype=torch.int64)
         start[1:] = torch.cumsum(counts, 0)
         as_numpy = lambda t: t.cpu().numpy().astype(np.int64)  # noqa: E731
         return cls(as_numpy(pair_source), as_numpy(pair_target), as_numpy(start),
-                   as_numpy(pair_relation[order]), as_numpy(order))  # fmt: skip
+                   as_numpy(edge_relation[order]), as_numpy(order))  # fmt: skip
 
 
 def _scores_forward(
