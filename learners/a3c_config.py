@@ -98,7 +98,8 @@ class A3CConfig:
     eval_seed: int = 1_000_000
     """Seed of the first evaluation episode (apart from the training seeds)."""
     eval_greedy: bool = False
-    """Evaluate with the most likely move instead of a sampled one."""
+    """Evaluate with the most likely move, message symbol and abstraction instead of
+    sampled ones (``learners.policy.set_greedy``)."""
     checkpoint_every_s: float = 300.0
     """Seconds between checkpoints (one is also written at the end)."""
     max_restarts: int = 3

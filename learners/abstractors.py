@@ -33,8 +33,13 @@ Abstractors (``make_abstractor``):
   the unchanged graph.
 
 Randomness: only ``mlp`` samples, from the ``generator`` its forward takes (torch's
-seeded global RNG when None). In eval mode (``.eval()``) it keeps the edges whose keep
-score is positive, without noise.
+seeded global RNG when None). Its keep decisions are part of the policy's randomness,
+like the sampled moves: they are sampled in training and, by default, in eval mode too,
+so an evaluation with sampled moves measures the policy that was trained. Greedy
+evaluation (``learners.policy.set_greedy``, with the most likely moves) keeps the edges
+whose keep score is positive, without noise. Thresholding under sampled moves cost the
+paper pipeline's policy 0.075 SPL on 1,000 held-out episodes (0.387 against 0.462;
+issue 9): it sees graphs at evaluation that it never saw in training.
 """
 
 from __future__ import annotations
@@ -262,6 +267,7 @@ class MLPAbstractor(nn.Module):
     ):
         super().__init__()
         self.fused = fused
+        self.greedy = False  # eval mode: threshold the keep scores (policy.set_greedy)
         if not tau > 0:
             raise ValueError(f"tau={tau!r} is invalid: expected a positive temperature")
         self.out_channels = channels
@@ -277,6 +283,11 @@ class MLPAbstractor(nn.Module):
         # every view lost half its edges at random, and the Frobenius penalty, the only
         # consistent gradient early in training, then emptied the graph (issue 9).
         nn.init.constant_(self.out.bias, KEEP_BIAS)
+
+    @property
+    def sampling(self) -> bool:
+        """Whether the keep decisions are sampled: in training, and in eval unless greedy."""
+        return self.training or not self.greedy
 
     def edge_scores(self, h: Tensor, edges: EdgeIndex) -> Tensor:
         """Keep logits (batch, E) of the scored edges of ``edges``, in their order."""
@@ -296,7 +307,7 @@ class MLPAbstractor(nn.Module):
 
     def keep_mask(self, scores: Tensor, generator: torch.Generator | None) -> Tensor:
         """Hard 0/1 keep decisions with straight-through gradients, shaped like ``scores``."""
-        if not self.training:
+        if not self.sampling:
             return (scores > 0).to(scores.dtype)
         return binary_gumbel_st(scores, self.tau, generator)  # Gumbel-softmax on (keep, drop)
 
@@ -322,7 +333,7 @@ class MLPAbstractor(nn.Module):
         # messages) reaches its edges' scores.
         if self.fused and edge_kernels.fused_available(scores):
             with torch.no_grad():  # the draw of binary_gumbel_st: the same decisions
-                soft = logistic_relaxation(scores, self.tau, generator) if self.training \
+                soft = logistic_relaxation(scores, self.tau, generator) if self.sampling \
                     else (scores > 0).to(scores.dtype)  # fmt: skip
             weight, node_mask, loss = edge_kernels.abstract_edges(
                 scores, soft, self.tau, edges.abstraction

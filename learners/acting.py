@@ -18,7 +18,7 @@ import torch
 from torch import Tensor, nn
 
 from learners.observations import ObservationBatch, observation_tensors
-from learners.policy import AgentPolicy, PolicyOutput, relay, sample_moves
+from learners.policy import AgentPolicy, PolicyOutput, relay, sample_moves, set_greedy
 from mjnav.batch import BatchObs
 
 
@@ -114,12 +114,12 @@ class PolicyAgent:
     """The trained team as a ``learners.evaluate.EpisodePolicy`` (one env).
 
     Args:
-        policies: one ``AgentPolicy`` per agent (put in eval mode: greedy messages and
-            abstraction).
+        policies: one ``AgentPolicy`` per agent, in eval mode.
         agents: the env's agent names, in policy order.
         size: maze (H, W).
-        greedy: take the most likely move instead of sampling it.
-        generator: drives move sampling when not greedy.
+        greedy: take the most likely move, message symbol and abstraction instead of
+            sampling them (``learners.policy.set_greedy``).
+        generator: drives the sampling when not greedy.
     """
 
     def __init__(
@@ -135,6 +135,7 @@ class PolicyAgent:
         self.size = size
         self.greedy = greedy
         self.generator = generator
+        set_greedy(policies, greedy)
         self.reset(None, {})
 
     def reset(self, layout: Any, infos: dict[str, dict[str, Any]]) -> None:

@@ -20,7 +20,7 @@ from torch import nn
 
 from learners.acting import team_step
 from learners.evaluate import METRICS, Estimate, estimate, spl
-from learners.policy import sample_moves
+from learners.policy import sample_moves, set_greedy
 from mjnav.batch import BatchGridWorld
 from mjnav.config import NavConfig
 
@@ -33,7 +33,12 @@ def play_chunk(
     greedy: bool,
     generator: torch.Generator | None,
 ) -> list[dict[str, float]]:
-    """One episode per seed, all at once; per-episode metrics as in ``learners.evaluate``."""
+    """One episode per seed, all at once; per-episode metrics as in ``learners.evaluate``.
+
+    ``greedy`` takes the most likely moves, message symbols and abstractions; otherwise
+    all three are sampled, as in training (``learners.policy.set_greedy``).
+    """
+    set_greedy(policies, greedy)
     world = BatchGridWorld(config, len(seeds))
     obs = world.reset(list(seeds))
     n, copies = config.n_agents, len(seeds)

@@ -282,6 +282,7 @@ class AgentPolicy(nn.Module):
     def __init__(self, config: PolicyConfig):
         super().__init__()
         self.config = config
+        self.greedy = False  # eval mode: the most likely message symbol (set_greedy)
         self.perception = FlatEncoder(config) if config.encoder == "flat" else GraphEncoder(config)
         inputs = self.perception.out_channels + 1  # + arrived flag
         if config.has_channel:
@@ -371,7 +372,7 @@ class AgentPolicy(nn.Module):
         if self.config.comm_bits == 0:
             return out
         message_logits, message_value = heads[-1]
-        if self.training:
+        if self.training or not self.greedy:
             one_hot = gumbel_softmax_st(message_logits, self.config.message_tau, generator)
         else:  # greedy symbol, still differentiable straight-through
             one_hot = straight_through(torch.softmax(message_logits, dim=-1))
@@ -379,6 +380,22 @@ class AgentPolicy(nn.Module):
             move_logits, move_value, new_hidden, abstraction_loss, message_logits,
             message_value, one_hot.argmax(-1), symbols_to_bits(one_hot, self.bit_table),
         )  # fmt: skip
+
+
+def set_greedy(policies: nn.Module | Sequence[nn.Module], greedy: bool) -> None:
+    """Choose how the policies' sampled parts other than the move behave in eval mode.
+
+    ``greedy=False`` (what an evaluation with sampled moves uses): the message symbol
+    and the MLP abstractor's keep decisions are sampled, as in training, so the policy
+    evaluated is the one that was trained. ``greedy=True`` (with the most likely moves):
+    the most likely symbol, and the edges whose keep score is positive. Training mode
+    always samples. Every evaluator calls this with its own ``greedy``.
+    """
+    modules = [policies] if isinstance(policies, nn.Module) else list(policies)
+    for module in modules:
+        for part in module.modules():
+            if hasattr(part, "greedy") and isinstance(part.greedy, bool):
+                part.greedy = greedy
 
 
 def make_policies(config: PolicyConfig) -> nn.ModuleList:

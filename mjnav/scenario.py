@@ -74,7 +74,8 @@ class EvalSpec:
     seed: int = 10_000
     """First episode seed (apart from training seeds)."""
     greedy: bool = False
-    """Most likely actions instead of sampled ones."""
+    """Most likely moves, message symbols and abstractions instead of sampled ones
+    (``learners.policy.set_greedy``)."""
     batched: bool = True
     """Grid only: play all episodes at once (``learners.batch_eval``, same mazes, faster);
     false plays them one by one exactly as the MuJoCo evaluations do, so that the two

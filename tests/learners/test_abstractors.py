@@ -17,6 +17,7 @@ from learners.abstractors import (
     frobenius_loss,
     make_abstractor,
 )
+from learners.policy import set_greedy
 from learners.rgcn import RGCN
 from mjnav.graph import node_features, view_adjacency
 
@@ -103,16 +104,24 @@ def test_mlp_mask_is_hard_and_its_loss_reaches_the_scorer(graph):
     assert abstractor.out.weight.grad.abs().sum() > 0
 
 
-def test_mlp_sampling_follows_its_generator_and_eval_is_deterministic(graph):
+def test_mlp_sampling_follows_its_generator_and_greedy_eval_is_deterministic(graph):
     h, adjacency, features = graph
     abstractor = MLPAbstractor(8, 14)
-    a = abstractor(h, adjacency, features, torch.Generator().manual_seed(3)).dense_adjacency()
-    b = abstractor(h, adjacency, features, torch.Generator().manual_seed(3)).dense_adjacency()
-    assert torch.equal(a, b)
+    draw = lambda seed: abstractor(  # noqa: E731
+        h, adjacency, features, torch.Generator().manual_seed(seed)
+    ).dense_adjacency()
+    assert torch.equal(draw(3), draw(3))
+    assert not torch.equal(draw(4), draw(5))
+    # eval mode samples as in training (the trained policy is what is evaluated) ...
     abstractor.eval()
-    c = abstractor(h, adjacency, features, torch.Generator().manual_seed(4)).dense_adjacency()
-    d = abstractor(h, adjacency, features, torch.Generator().manual_seed(5)).dense_adjacency()
-    assert torch.equal(c, d)
+    assert abstractor.sampling
+    assert torch.equal(draw(3), draw(3)) and not torch.equal(draw(4), draw(5))
+    # ... and greedy evaluation keeps exactly the edges with a positive score
+    set_greedy(abstractor, True)
+    assert not abstractor.sampling
+    assert torch.equal(draw(4), draw(5))
+    abstractor.train()
+    assert abstractor.sampling and not torch.equal(draw(4), draw(5))
 
 
 def test_rgae_reconstruction_loss_falls_on_a_fixed_batch(graph):

@@ -10,7 +10,7 @@ import torch
 import mjnav
 from learners.acting import PolicyAgent, stack_observations, team_step
 from learners.evaluate import evaluate
-from learners.policy import PolicyConfig, make_policies
+from learners.policy import PolicyConfig, make_policies, set_greedy
 from mjnav.batch import BatchGridWorld
 from mjnav.config import NavConfig
 
@@ -40,7 +40,8 @@ def test_a_shared_policy_runs_the_team_as_one_batch_with_the_same_outputs():
 
     torch.manual_seed(0)
     config = dataclasses.replace(POLICY, share_parameters=True, abstractor="none", core="gru")
-    policies = make_policies(config).eval()  # greedy messages: no noise to draw
+    policies = make_policies(config).eval()
+    set_greedy(policies, True)  # greedy messages: no noise to draw
     assert policies[0] is policies[1]
     assert len(list(policies.parameters())) == len(list(policies[0].parameters()))
     env = BatchGridWorld(ENV, num_envs=3)
@@ -105,7 +106,8 @@ def test_the_last_move_reaches_the_policy_and_collect_carries_it():
 
     torch.manual_seed(0)
     config = dataclasses.replace(POLICY, observe_last_move=True)
-    policies = make_policies(config).eval()  # greedy abstraction and messages: no noise
+    policies = make_policies(config).eval()
+    set_greedy(policies, True)  # greedy abstraction and messages: no noise
     env = BatchGridWorld(ENV, num_envs=2)
     obs = env.reset(0)
     hidden = [p.initial_state(2) for p in policies]

@@ -56,3 +56,24 @@ def test_episode_count_is_checked():
     policies = make_policies(TrainSpec.build(NavConfig(size=7)).policy)
     with pytest.raises(ValueError, match="episodes"):
         evaluate_batch(policies, NavConfig(size=7), 0)
+
+
+def test_sampled_evaluation_samples_the_abstraction_and_follows_its_generator():
+    # An MLP abstractor at keep probability 1/2: the sampled masks change what the
+    # policy sees, so the move distribution, and the episodes, depend on the draws.
+    torch.manual_seed(0)
+    env_cfg = NavConfig(size=7, density=0.15, max_steps=30, comm_bits=3)
+    policy = {"abstractor": "mlp", "encoder_layers": 1, "hidden": 8, "core_size": 16,
+              "head_hidden": 16}  # fmt: skip
+    policies = make_policies(TrainSpec.build(env_cfg, policy).policy).eval()
+    for p in policies:
+        torch.nn.init.zeros_(p.perception.abstractor.out.bias)
+    play = lambda greedy, seed: evaluate_batch(  # noqa: E731
+        policies, env_cfg, 16, seed=40, greedy=greedy, generator=torch.Generator().manual_seed(seed)
+    )
+    assert play(False, 1) == play(False, 1)  # reproducible from the generator
+    assert play(False, 1) != play(False, 2)
+    assert play(True, 1) == play(True, 2)  # greedy: no draw at all
+    assert not policies[0].perception.abstractor.sampling
+    play(False, 1)
+    assert policies[0].perception.abstractor.sampling  # each evaluation sets its own mode

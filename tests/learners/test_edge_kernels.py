@@ -39,8 +39,8 @@ def _pair(bias: float, dtype: torch.dtype) -> tuple[MLPAbstractor, MLPAbstractor
 
 
 # Training at bias -4.5: ~1% of the scored edges kept, so a node's ~100 edges all drop
-# about a third of the time, and both branches of the node removal run. Eval at 0: the
-# sign of each score decides.
+# about a third of the time, and both branches of the node removal run. Greedy eval at
+# 0: the sign of each score decides.
 @pytest.mark.parametrize(("training", "bias"), [(True, -4.5), (False, 0.0)])
 def test_fused_abstractor_equals_the_torch_path_with_its_gradients(training, bias):
     features, adjacency = _views(6, 0, torch.float64)
@@ -50,6 +50,7 @@ def test_fused_abstractor_equals_the_torch_path_with_its_gradients(training, bia
     results = []
     for abstractor in _pair(bias, torch.float64):
         abstractor.train(training)
+        abstractor.greedy = not training
         x = h.clone().requires_grad_()
         out = abstractor(x, adjacency, features, torch.Generator().manual_seed(2))
         weights = torch.randn(out.edges.weight.shape, dtype=x.dtype,
@@ -58,7 +59,7 @@ def test_fused_abstractor_equals_the_torch_path_with_its_gradients(training, bia
                                    generator=torch.Generator().manual_seed(4))  # fmt: skip
         objective = (out.edges.weight * weights).sum() + (out.node_mask * mask_weights).sum()
         grads = []
-        if training:  # in eval mode the keep decisions are hard thresholds: no gradient
+        if training:  # greedy, the keep decisions are hard thresholds: no gradient
             (objective + 3.0 * out.loss).backward()
             grads = [x.grad] + [p.grad for p in abstractor.parameters()]
         results.append((out, grads))

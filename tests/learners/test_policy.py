@@ -8,7 +8,14 @@ import torch
 
 import mjnav
 from learners.observations import observation_tensors
-from learners.policy import AgentPolicy, PolicyConfig, make_policies, relay, sample_moves
+from learners.policy import (
+    AgentPolicy,
+    PolicyConfig,
+    make_policies,
+    relay,
+    sample_moves,
+    set_greedy,
+)
 
 torch.set_num_threads(1)
 SMALL = {"view": 5, "hidden": 8, "encoder_layers": 2, "core_size": 16, "head_hidden": 8}
@@ -88,12 +95,19 @@ def test_relay_reproduces_what_the_channel_delivered():
     assert sent[2].grad.tolist() == [[-1.0, 1.0, 1.0]]
 
 
-def test_eval_messages_are_greedy(observations):
+def test_greedy_eval_messages_are_the_most_likely_and_sampled_eval_follows_the_generator(
+    observations,
+):
     config = PolicyConfig(**SMALL, comm_bits=3, abstractor="none")
     policy = AgentPolicy(config).eval()
     obs = {k: v for k, v in observations["robot_0"].items() if k != "position"}
-    out = policy(observation_tensors(obs))
-    assert out.message_symbol.item() == out.message_logits.argmax(-1).item()
+    batch = observation_tensors(obs)
+    symbols = lambda seed: {policy(batch, generator=torch.Generator().manual_seed(s))  # noqa: E731
+                            .message_symbol.item() for s in range(seed, seed + 20)}  # fmt: skip
+    assert len(symbols(0)) > 1 and symbols(0) == symbols(0)  # sampled, as in training
+    set_greedy(policy, True)
+    out = policy(batch)
+    assert symbols(0) == {out.message_logits.argmax(-1).item()}
 
 
 def test_sample_moves_follows_its_generator():
@@ -121,7 +135,8 @@ def test_config_rejects_bad_values(field, value):
 def test_the_mlp_abstractors_mask_reaches_the_action_distribution(observations):
     torch.manual_seed(0)
     config = PolicyConfig(**SMALL, comm_bits=3, observe_position=True, abstractor="mlp")
-    policy = AgentPolicy(config).eval()  # eval: the mask is the scores' sign, no noise
+    policy = AgentPolicy(config).eval()  # greedy eval: the mask is the scores' sign, no noise
+    set_greedy(policy, True)
     batch = observation_tensors([observations["robot_0"]] * 2, size=(9, 9))
     abstractor = policy.perception.abstractor
     logits = []
