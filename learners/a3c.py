@@ -377,5 +377,5 @@ def log_update(writer: Any, state: RunState, losses: dict[str, float], window: l
         writer.add_scalar(
             "reward/episode_reward", float(np.mean([e["reward"] for e in window])), c.step
         )
-        for key in ("team_success", "timeout", "spl", "length"):
+        for key in ("team_success", "timeout", "spl", "episode_length"):
             writer.add_scalar(f"charts/{key}", float(np.mean([e[key] for e in window])), c.step)

@@ -109,8 +109,8 @@ def episode_stats(result: BatchStep, returns: np.ndarray) -> list[dict[str, floa
                 zip(reached, result.shortest_path[b], result.path_length[b], strict=True)]  # fmt: skip
         stats.append({
             "reward": float(returns[b].mean()), "team_success": float(reached.all()),
-            "timeout": float(result.truncated[b]), "length": float(result.episode_steps[b]),
-            "spl": float(np.mean(spls)),
+            "timeout": float(result.truncated[b]),
+            "episode_length": float(result.episode_steps[b]), "spl": float(np.mean(spls)),
         })  # fmt: skip
     return stats
 

@@ -221,11 +221,20 @@ def write_report(
             lines += ["", f"![{name}](plots/{png.name})"]
         lines.append("")
     lines += transfer_table(evals)
+    lines += videos_section(run_dir)
     if extra:
         lines += [extra.strip(), ""]
     path = run_dir / "report.md"
     path.write_text("\n".join(lines).replace("\n\n\n", "\n\n") + "\n")
     return path
+
+
+def videos_section(run_dir: Path) -> list[str]:
+    """Links to the rollout videos ``mjnav run`` wrote under ``run_dir/videos`` (none: [])."""
+    videos = sorted((run_dir / "videos").glob("*.mp4"))
+    if not videos:
+        return []
+    return ["## Videos", "", *(f"- [{v.name}](videos/{v.name})" for v in videos), ""]
 
 
 def baseline_values(evals: dict, metric: str) -> dict[str, float]:

@@ -202,15 +202,8 @@ def report_phase(scenario: Scenario, out: Path) -> Path:
     return write_report(
         out, title=scenario.name, description=scenario.header.description,
         curves_metrics=scenario.report.curves, bars=scenario.report.bars,
-        command=meta.get("command", ""), extra=_videos(out),
+        command=meta.get("command", ""),
     )  # fmt: skip
-
-
-def _videos(out: Path) -> str:
-    videos = sorted((out / "videos").glob("*.mp4")) if (out / "videos").exists() else []
-    if not videos:
-        return ""
-    return "## Videos\n\n" + "\n".join(f"- [{v.name}](videos/{v.name})" for v in videos)
 
 
 def _write_meta(scenario: Scenario, out: Path, command: str) -> None:

@@ -36,8 +36,9 @@ from pathlib import Path
 from typing import Any
 
 from mjnav.config import ConfigError, NavConfig, from_dict
+from mjnav.data_files import data_dir
 
-SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
+SCENARIO_DIR = data_dir("scenarios")
 TABLES = ("scenario", "env", "policy", "train", "variant", "eval", "video", "report")
 
 
@@ -146,7 +147,7 @@ class Scenario:
 
 
 def find_scenario(name_or_path: str | Path) -> Path:
-    """A scenario file by path, or by name in the repository's ``scenarios/``."""
+    """A scenario file by path, or by name among the shipped ``scenarios/`` (``data_dir``)."""
     path = Path(name_or_path)
     if path.suffix == ".toml" or path.exists():
         if not path.is_file():

@@ -113,6 +113,22 @@ def test_cli_prints_one_line_for_a_bad_scenario(tmp_path, capsys):
     assert "unknown scenario 'no_such_scenario'" in capsys.readouterr().err
 
 
+def test_cli_prints_one_line_when_training_fails(tmp_path, capsys, monkeypatch):
+    import mjnav.runner
+    from learners.a3c import TrainingError
+
+    def failing(*args, **kwargs):
+        raise TrainingError("worker 0 died (killed by signal SIGKILL) after 3 restarts\ndetail")
+
+    monkeypatch.setattr(mjnav.runner, "run_scenario", failing)
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY)
+    assert main(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "worker 0 died (killed by signal SIGKILL)" in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
+
+
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     root = tmp_path_factory.mktemp("tiny")
@@ -144,6 +160,16 @@ def test_run_writes_every_phase(tiny_run):
     assert "| baseline-random | 1 |" in report
     for png in ("curve_reward.png", "curve_timeout.png", "bars_grid.png"):
         assert (out / "plots" / png).stat().st_size > 1000
+
+
+def test_report_command_keeps_the_videos_section(tiny_run, capsys):
+    _, out = tiny_run
+    (video,) = sorted((out / "videos").glob("*.mp4"))
+    (out / "report.md").unlink()
+    assert main(["report", str(out)]) == 0
+    report = (out / "report.md").read_text()
+    assert "## Videos" in report and f"(videos/{video.name})" in report
+    assert "## Evaluation `grid`" in report
 
 
 def test_rerun_skips_what_is_done(tiny_run, capsys):

@@ -36,7 +36,6 @@ def run(args: argparse.Namespace) -> int:
         curves_metrics=meta.get("curves", ("reward", "timeout")),
         bars=meta.get("bars", ()),
         command=meta.get("command", ""),
-        extra=meta.get("extra", ""),
     )
     print(f"wrote {path}")
     return 0

@@ -29,6 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from learners.a3c import TrainingError
     from mjnav.runner import Budget, run_scenario
     from mjnav.scenario import load_scenario
 
@@ -40,6 +41,9 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out or Path("runs") / scenario.name)
     budget = Budget(args.total_steps, args.episodes, args.seeds)
     command = "mjnav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    report = run_scenario(scenario, out, budget, command=command, quiet=args.quiet)
+    try:
+        report = run_scenario(scenario, out, budget, command=command, quiet=args.quiet)
+    except TrainingError as exc:  # a worker that kept dying: one line, as mjnav train
+        raise UserError(str(exc).splitlines()[0]) from None
     print(f"wrote {report}")
     return 0

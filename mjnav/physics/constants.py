@@ -7,10 +7,10 @@ once attached to the arena each robot's names carry the prefix ``robot_<i>/``
 
 from __future__ import annotations
 
-from pathlib import Path
+from mjnav.data_files import data_dir
 
-#: The repository's ``assets`` folder (next to the ``mjnav`` package).
-ASSETS_DIR = Path(__file__).resolve().parents[2] / "assets"
+#: The shipped ``assets`` folder (``mjnav.data_files``).
+ASSETS_DIR = data_dir("assets")
 ROBOT_XML = ASSETS_DIR / "robot.xml"
 
 # -- robot model (names inside one robot's namespace) --------------------------

@@ -10,7 +10,9 @@ import pytest
 
 from learners.a3c import TrainingError, build, save, train
 from learners.a3c_config import A3CConfig, TrainSpec
+from learners.a3c_worker import collect, start_worker
 from learners.checkpoint import load_checkpoint
+from learners.evaluate import METRICS
 from mjnav.config import NavConfig
 
 TINY_POLICY = {"hidden": 8, "encoder_layers": 2, "core_size": 16, "head_hidden": 8}
@@ -39,6 +41,17 @@ def test_train_then_resume_continues_counters_and_curve(tmp_path):
     resumed = load_checkpoint(tmp_path / "checkpoint.pt")["counters"]
     assert resumed["step"] == 600 and resumed["updates"] == 15 and resumed["generation"] == 1
     assert steps_in_csv(tmp_path) == [200, 400, 600]
+
+
+def test_worker_episode_rows_use_the_evaluation_metric_names():
+    spec = tiny_spec()
+    env, local, state = start_worker(spec, seed=0)
+    rollout = collect(local, env, state, spec.env.max_steps)  # every copy ends by then
+    assert len(rollout.episodes) >= env.num_envs
+    for row in rollout.episodes:
+        assert {"episode_length", "spl", "team_success", "timeout"} <= set(row)
+        assert set(row) <= set(METRICS), set(row) - set(METRICS)
+        assert 1 <= row["episode_length"] <= spec.env.max_steps
 
 
 def kill_worker_once(sup) -> None:
