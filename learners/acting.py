@@ -135,10 +135,10 @@ class PolicyAgent:
         self.size = size
         self.greedy = greedy
         self.generator = generator
-        set_greedy(policies, greedy)
         self.reset(None, {})
 
     def reset(self, layout: Any, infos: dict[str, dict[str, Any]]) -> None:
+        set_greedy(self.policies, self.greedy)  # per episode: the policies may be shared
         self.hidden = [p.initial_state(1) for p in self.policies]
         self.sent: list[Tensor] | None = None
         self.last_moves = np.full((1, len(self.policies)), -1)

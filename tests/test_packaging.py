@@ -45,54 +45,57 @@ def test_wheel_holds_the_code_the_asset_and_the_scenarios(wheel: Path) -> None:
     assert not any(n.startswith(("tests/", "benchmarks/")) for n in names)
 
 
-def test_installed_wheel_runs_a_scenario_by_name_from_elsewhere(
-    wheel: Path, tmp_path: Path
-) -> None:
-    target = tmp_path / "site"
+@pytest.fixture(scope="module")
+def installed(wheel: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The wheel installed (no -e) into a folder of its own."""
+    target = tmp_path_factory.mktemp("installed") / "site"
     subprocess.run(
         [sys.executable, "-m", "pip", "install", "--no-deps", "--quiet", "--target",
          str(target), str(wheel)],
         check=True,
     )  # fmt: skip
-    elsewhere = tmp_path / "elsewhere"
-    elsewhere.mkdir()
+    return target
+
+
+def run_installed(target: Path, body: str, cwd: Path) -> list[str]:
+    """Run ``body`` with only ``target`` on the path (asserting mjnav comes from it) in
+    ``cwd``; its stdout lines."""
     env = {**os.environ, "PYTHONPATH": str(target), "MUJOCO_GL": "egl"}
     script = (
-        "import sys, mjnav, mjnav.scenario as s, mjnav.physics.constants as c\n"
-        f"assert mjnav.__file__.startswith({str(target)!r}), mjnav.__file__\n"
+        f"import mjnav\nassert mjnav.__file__.startswith({str(target)!r}), mjnav.__file__\n" + body
+    )
+    done = subprocess.run([sys.executable, "-c", script], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    return done.stdout.splitlines()
+
+
+def test_installed_wheel_runs_a_scenario_by_name_from_elsewhere(
+    installed: Path, tmp_path: Path
+) -> None:
+    lines = run_installed(
+        installed,
+        "import sys, mjnav.scenario as s, mjnav.physics.constants as c\n"
         "print(s.find_scenario('quickstart'))\n"
         "print(c.ROBOT_XML, c.ROBOT_XML.is_file())\n"
         "from mjnav.cli import main\n"
         "sys.argv = ['mjnav', 'train', 'quickstart', '--total-steps', '2000', '--workers',"
         " '1', '--out', 'run', '--quiet']\n"
-        "main()\n"
+        "main()\n",
+        cwd=tmp_path,
     )
-    done = subprocess.run([sys.executable, "-c", script], cwd=elsewhere, env=env,
-                          capture_output=True, text=True, timeout=300)  # fmt: skip
-    assert done.returncode == 0, done.stderr[-3000:]
-    lines = done.stdout.splitlines()
-    assert lines[0] == str(target / "mjnav" / "scenarios" / "quickstart.toml")
-    assert lines[1] == f"{target / 'mjnav' / 'assets' / 'robot.xml'} True"
-    assert (elsewhere / "run" / "checkpoint.pt").is_file()
+    assert lines[0] == str(installed / "mjnav" / "scenarios" / "quickstart.toml")
+    assert lines[1] == f"{installed / 'mjnav' / 'assets' / 'robot.xml'} True"
+    assert (tmp_path / "run" / "checkpoint.pt").is_file()
 
 
-def test_installed_wheel_builds_the_physics_backend(wheel: Path, tmp_path: Path) -> None:
-    target = tmp_path / "site"
-    subprocess.run(
-        [sys.executable, "-m", "pip", "install", "--no-deps", "--quiet", "--target",
-         str(target), str(wheel)],
-        check=True,
-    )  # fmt: skip
-    env = {**os.environ, "PYTHONPATH": str(target), "MUJOCO_GL": "egl"}
-    script = (
-        "import mjnav\n"
-        f"assert mjnav.__file__.startswith({str(target)!r}), mjnav.__file__\n"
+def test_installed_wheel_builds_the_physics_backend(installed: Path, tmp_path: Path) -> None:
+    lines = run_installed(
+        installed,
         "env = mjnav.parallel_env('mujoco', size=7, perception='oracle')\n"
         "obs, _ = env.reset(seed=0)\n"
         "print(sorted(obs))\n"
-        "env.close()\n"
+        "env.close()\n",
+        cwd=tmp_path,
     )
-    done = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, env=env,
-                          capture_output=True, text=True, timeout=300)  # fmt: skip
-    assert done.returncode == 0, done.stderr[-3000:]
-    assert done.stdout.strip().startswith("['robot_0', 'robot_1']")
+    assert lines[-1].startswith("['robot_0', 'robot_1']")

@@ -47,7 +47,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--seed", type=int, default=10_000, help="episode k uses seed+k (default: 10000)"
     )
-    parser.add_argument("--greedy", action="store_true", help="most likely moves, messages and abstractions, not sampled")
+    parser.add_argument(
+        "--greedy",
+        action="store_true",
+        help="most likely moves, messages and abstractions, not sampled",
+    )
     parser.add_argument("--json", metavar="PATH", help="write the metrics as JSON")
 
 

@@ -33,7 +33,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--density", type=float, help="clutter density (default: as trained)")
     parser.add_argument("--size", type=int, help="maze side in cells (default: as trained)")
-    parser.add_argument("--greedy", action="store_true", help="most likely moves, messages and abstractions, not sampled")
+    parser.add_argument(
+        "--greedy",
+        action="store_true",
+        help="most likely moves, messages and abstractions, not sampled",
+    )
     parser.add_argument("--json", metavar="PATH", help="write every setting's metrics as JSON")
 
 
