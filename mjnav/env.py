@@ -30,7 +30,10 @@ ENV_NAME = "coop_nav_v0"
 class Backend(Protocol):
     """What a backend does; ``CoopNavEnv`` does everything else."""
 
-    def reset(self, layout: Layout) -> None: ...
+    def reset(self, layout: Layout) -> list[dict[str, Any]]:
+        """Start an episode on ``layout``; the extra info entries of each agent at reset
+        (the same keys ``execute`` reports, so an agent's info keys never change)."""
+        ...
 
     def execute(
         self, positions: list[Cell], moves: list[int], arrived: list[bool]
@@ -107,10 +110,9 @@ class CoopNavEnv(ParallelEnv):
         self._shortest = self.layout.shortest_paths()
         self._steps = 0
         self._received = np.zeros((cfg.n_agents, max(cfg.n_agents - 1, 0), cfg.comm_bits), np.uint8)
-        self.backend.reset(self.layout)
+        extra = self.backend.reset(self.layout)
         self._started = True
-        zeros = [0] * cfg.n_agents
-        return self._observations(), self._infos(zeros, [{} for _ in zeros])
+        return self._observations(), self._infos([0] * cfg.n_agents, extra)
 
     def _draw_layout(self, layout: Layout | None) -> Layout:
         cfg = self.config

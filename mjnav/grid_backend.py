@@ -20,11 +20,12 @@ class GridBackend:
         self.config = config
         self._layout: Layout | None = None
 
-    def reset(self, layout: Layout) -> None:
+    def reset(self, layout: Layout) -> list[dict[str, Any]]:
         self._layout = layout
         self._walls = layout.walls.tolist()
         self._padded = static_map(layout, self.config.view)
         self._no_extra: list[dict[str, Any]] = [{} for _ in layout.starts]
+        return self._no_extra
 
     def execute(
         self, positions: list[Cell], moves: list[int], arrived: list[bool]

@@ -68,7 +68,7 @@ class MujocoBackend:
         self.last_images: list[np.ndarray] | None = None
 
     # -- Backend protocol ----------------------------------------------------------
-    def reset(self, layout: Layout) -> None:
+    def reset(self, layout: Layout) -> list[dict[str, Any]]:
         self._close_cameras()
         self.world = World(layout, self.config, self.nav.view)
         self.cameras = Cameras(self.world, self.nav.view * self.config.px_per_tile)
@@ -76,6 +76,8 @@ class MujocoBackend:
         self._controllers = [WaypointController(self._limits) for _ in layout.starts]
         self._tiles = None
         self.last_images = None
+        starts = list(layout.starts)
+        return self._extra(starts, [P.Outcome.NONE] * len(starts), None)
 
     def execute(
         self, positions: list[Cell], moves: list[int], arrived: list[bool]
@@ -150,7 +152,7 @@ class MujocoBackend:
 
     def _drive(
         self, positions: list[Cell], plan: P.MovePlan, arrived: list[bool]
-    ) -> tuple[list[str], str | None]:
+    ) -> tuple[list[P.Outcome], str | None]:
         """Run the controllers until all robots settle; (outcomes, fault or None)."""
         world = self._world()
         n_rows, cs = world.layout.shape[0], self.config.cell_size
@@ -217,7 +219,7 @@ class MujocoBackend:
         return max(abs(leader.x - cx), abs(leader.y - cy)) >= reach
 
     def _extra(
-        self, cells: list[Cell], outcomes: list[str], fault: str | None
+        self, cells: list[Cell], outcomes: list[P.Outcome], fault: str | None
     ) -> list[dict[str, Any]]:
         world = self._world()
         truth = self.true_tiles(cells)

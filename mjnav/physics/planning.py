@@ -11,6 +11,7 @@ that moves away records it as its leader and waits until it has left the cell.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import IntEnum
 
 import numpy as np
 
@@ -19,13 +20,29 @@ from mjnav.physics.frames import neighbour
 from mjnav.rules import resolve_moves
 from mjnav.tiles import Tile
 
-# Outcomes of one robot's decision step, as reported in info["outcome"].
-MOVED = "moved"
-ARRIVED = "arrived"
-DECLINED_WALL = "declined_wall"
-BLOCKED = "blocked"
-BUMPED_RETURNED = "bumped_returned"
-TIMEOUT = "timeout"
+class Outcome(IntEnum):
+    """What one robot's decision step came to, as reported in ``info["outcome"]``.
+
+    An integer, so every info entry is numeric (TorchRL's PettingZoo wrapper makes a
+    tensor of each); ``label`` is its name in lower case.
+    """
+
+    NONE = 0
+    """No step yet (the reset info), or a robot that drives (inside a plan)."""
+    MOVED = 1
+    ARRIVED = 2
+    DECLINED_WALL = 3
+    BLOCKED = 4
+    BUMPED_RETURNED = 5
+    TIMEOUT = 6
+
+    @property
+    def label(self) -> str:
+        return self.name.lower()
+
+
+MOVED, ARRIVED, DECLINED_WALL = Outcome.MOVED, Outcome.ARRIVED, Outcome.DECLINED_WALL
+BLOCKED, BUMPED_RETURNED, TIMEOUT = Outcome.BLOCKED, Outcome.BUMPED_RETURNED, Outcome.TIMEOUT
 
 
 @dataclass(frozen=True)
@@ -36,8 +53,8 @@ class MovePlan:
     """Target cell of each robot that drives, None for those that stay."""
     leaders: tuple[int | None, ...]
     """The robot that must leave a driver's target cell before it may enter."""
-    outcomes: tuple[str, ...]
-    """Outcome of each robot that stays (ARRIVED, DECLINED_WALL, BLOCKED); "" for drivers."""
+    outcomes: tuple[Outcome, ...]
+    """Outcome of each robot that stays (ARRIVED, DECLINED_WALL, BLOCKED); NONE for drivers."""
 
 
 def wall_ahead(tiles: np.ndarray, move: int) -> bool:
@@ -77,13 +94,13 @@ def plan_moves(
     holder = {p: i for i, p in enumerate(positions) if p != goal}
     targets: list[Cell | None] = []
     leaders: list[int | None] = []
-    outcomes: list[str] = []
+    outcomes: list[Outcome] = []
     for i in range(n):
         if new[i] != positions[i]:
             targets.append(new[i])
             leader = holder.get(new[i]) if new[i] != goal else None
             leaders.append(leader)
-            outcomes.append("")
+            outcomes.append(Outcome.NONE)
             continue
         targets.append(None)
         leaders.append(None)

@@ -55,10 +55,11 @@ def run_lockstep(
                 stats.same_cells += 1
             else:
                 stats.mismatches.append(
-                    f"seed {seed} step {t}: grid {grid.positions} mujoco {phys.positions} {[info[a]['outcome'] for a in info]}"
+                    f"seed {seed} step {t}: grid {grid.positions} mujoco {phys.positions} {[info[a]['outcome'].label for a in info]}"
                 )
             for a in info:
-                stats.outcomes[info[a]["outcome"]] = stats.outcomes.get(info[a]["outcome"], 0) + 1
+                label = info[a]["outcome"].label
+                stats.outcomes[label] = stats.outcomes.get(label, 0) + 1
                 stats.tiles += obs[a]["tiles"].size
                 stats.tiles_right += int((obs[a]["tiles"] == info[a]["tiles_true"]).sum())
             if not phys.agents or not grid.agents:

@@ -13,6 +13,7 @@ from mjnav.physics.backend import MujocoBackend
 from mjnav.physics.config import PhysicsConfig
 from mjnav.physics.frames import cell_center
 from mjnav.physics.mj import mujoco
+from mjnav.physics.planning import Outcome
 
 OPEN = Layout.from_text(
     """
@@ -51,7 +52,7 @@ def test_each_direction_moves_one_cell_and_stops_within_tolerance(move):
     new, collisions, extra = backend.execute([start], [move], [False])
     expected = (start[0] + (-1, 1, 0, 0)[move], start[1] + (0, 0, -1, 1)[move])
     assert new == [expected] and collisions == [0]
-    assert extra[0]["outcome"] == "moved"
+    assert extra[0]["outcome"] == Outcome.MOVED
     x, y, _ = extra[0]["pose"]
     cx, cy = cell_center(expected, OPEN.shape[0], 0.5)
     assert math.hypot(x - cx, y - cy) < PhysicsConfig().position_tolerance
@@ -71,7 +72,7 @@ def test_blocked_move_ends_in_the_origin_cell():
     for move in (0, 2, 3):  # wall above, left and right
         new, collisions, extra = backend.execute([(1, 1)], [move], [False])
         assert new == [(1, 1)] and collisions == [1]
-        assert extra[0]["outcome"] == "declined_wall"
+        assert extra[0]["outcome"] == Outcome.DECLINED_WALL
     backend.close()
 
 
@@ -89,7 +90,7 @@ def test_bump_into_unseen_wall_returns_to_origin():
     backend._tiles = [np.zeros((7, 7), dtype=np.int8)]
     new, collisions, extra = backend.execute([(1, 1)], [3], [False])
     assert new == [(1, 1)] and collisions == [1]
-    assert extra[0]["outcome"] == "bumped_returned"
+    assert extra[0]["outcome"] == Outcome.BUMPED_RETURNED
     x, y, _ = extra[0]["pose"]
     cx, cy = cell_center((1, 1), layout.shape[0], 0.5)
     assert math.hypot(x - cx, y - cy) < 0.05
@@ -108,7 +109,7 @@ def test_two_robots_targeting_one_cell_both_stay():
     backend = backend_for(layout)
     new, collisions, extra = backend.execute([(1, 1), (1, 3)], [3, 2], [False, False])
     assert new == [(1, 1), (1, 3)] and collisions == [1, 1]
-    assert [e["outcome"] for e in extra] == ["blocked", "blocked"]
+    assert [e["outcome"].label for e in extra] == ["blocked", "blocked"]
     backend.close()
 
 
@@ -161,7 +162,7 @@ def test_info_holds_pose_outcome_time_and_true_tiles():
     obs, _, _, _, info = env.step({a: 0 for a in env.agents})
     for agent in env.possible_agents:
         assert len(info[agent]["pose"]) == 3
-        assert info[agent]["outcome"] in {"moved", "declined_wall", "blocked", "arrived"}
+        assert info[agent]["outcome"].label in {"moved", "declined_wall", "blocked", "arrived"}
         assert info[agent]["sim_time"] > 0
         assert info[agent]["tiles_true"].shape == (7, 7)
         assert obs[agent]["image"].dtype == np.uint8
