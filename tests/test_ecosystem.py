@@ -154,8 +154,9 @@ def test_torchrl_pettingzoo_wrapper_specs_match_the_spaces_on_both_backends(back
 
 def test_sb3_ppo_example_trains_and_evaluates(capsys, monkeypatch):
     pytest.importorskip("stable_baselines3")
-    monkeypatch.setattr(sys, "argv", ["sb3_ppo.py", "--steps", "2048", "--copies", "2",
-                                      "--episodes", "3"])
+    monkeypatch.setattr(
+        sys, "argv", ["sb3_ppo.py", "--steps", "2048", "--copies", "2", "--episodes", "3"]
+    )
     runpy.run_path(str(ROOT / "docs" / "examples" / "sb3_ppo.py"), run_name="__main__")
     out = capsys.readouterr().out
     for name in ("PPO", "random", "frontier"):

@@ -20,6 +20,7 @@ from mjnav.physics.frames import neighbour
 from mjnav.rules import resolve_moves
 from mjnav.tiles import Tile
 
+
 class Outcome(IntEnum):
     """What one robot's decision step came to, as reported in ``info["outcome"]``.
 
