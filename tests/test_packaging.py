@@ -9,6 +9,7 @@ path, so nothing can come from the checkout.
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -22,9 +23,14 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("wheel")
+    # From a clean copy of the tree: a build/ folder left in the checkout would put
+    # modules that no longer exist into the wheel.
+    source = out / "src"
+    shutil.copytree(ROOT, source, ignore=shutil.ignore_patterns(
+        ".git", ".venv", "build", "dist", "runs", "*.egg-info", "__pycache__", "results"))  # fmt: skip
     subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
-         "--quiet", "--wheel-dir", str(out), str(ROOT)],
+         "--quiet", "--wheel-dir", str(out), str(source)],
         check=True, cwd=out,
     )  # fmt: skip
     (built,) = out.glob("mjnav-*.whl")
@@ -75,7 +81,7 @@ def test_installed_wheel_runs_a_scenario_by_name_from_elsewhere(
 ) -> None:
     lines = run_installed(
         installed,
-        "import sys, mjnav.scenario as s, mjnav.physics.constants as c\n"
+        "import sys, mjnav.experiments.scenario as s, mjnav.physics.constants as c\n"
         "print(s.find_scenario('quickstart'))\n"
         "print(c.ROBOT_XML, c.ROBOT_XML.is_file())\n"
         "from mjnav.cli import main\n"

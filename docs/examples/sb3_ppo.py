@@ -1,7 +1,7 @@
 """Train mjnav with an outside trainer: Stable-Baselines3 PPO over SuperSuit.
 
 One policy, shared by both robots (parameter sharing, as SuperSuit's vector env
-sees each agent as one sub-env), on the flat observation of ``mjnav.flat``. Then
+sees each agent as one sub-env), on the flat observation of ``mjnav.envs.flat``. Then
 team success and SPL of the trained policy and of random moves on the same held-out
 mazes, and the frontier planner's. Needs ``pip install -e ".[test]"`` (supersuit and stable-baselines3).
 
@@ -20,8 +20,8 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.utils import set_random_seed
 
 import mjnav
-from learners.baselines import make_baseline
-from learners.evaluate import evaluate
+from learners.evaluation.baselines import make_baseline
+from learners.evaluation.evaluate import evaluate
 
 # The quickstart scenario's world: 9×9 mazes at density 0.15, 2 robots, 6-bit
 # messages, 128-step episodes.
@@ -39,7 +39,7 @@ def make_vec_env(copies: int, seed: int):
 
 
 class SB3Policy:
-    """A trained SB3 model as an ``learners.evaluate.EpisodePolicy`` of the ``Dict`` env."""
+    """A trained SB3 model as an ``learners.evaluation.evaluate.EpisodePolicy`` of the ``Dict`` env."""
 
     def __init__(self, model: PPO, flat: mjnav.FlatNavEnv):
         self.model = model

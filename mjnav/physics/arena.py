@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import math
 
-from mjnav.maze import Layout
 from mjnav.physics import constants as K
 from mjnav.physics.boxes import merge_wall_boxes
 from mjnav.physics.config import PhysicsConfig
 from mjnav.physics.frames import cell_center
 from mjnav.physics.mj import mjcf
 from mjnav.physics.robot import RobotBuilder
+from mjnav.world.maze import Layout
 
 #: Largest frame (pixels) an offscreen renderer of this world may draw, for videos.
 MAX_RENDER_SIZE = 1024
@@ -59,10 +59,6 @@ class ArenaBuilder:
     @property
     def mjcf_model(self) -> mjcf.RootElement:
         return self._root
-
-    @property
-    def robots(self) -> tuple[RobotBuilder, ...]:
-        return tuple(self._robots)
 
     def _add_materials(self) -> None:
         for name, rgb in (("floor", K.FLOOR_RGB), ("wall", K.WALL_RGB), ("goal", K.GOAL_RGB)):
@@ -145,8 +141,3 @@ def add_base_joints(frame: mjcf.Element) -> None:
     """
     for name, kind, axis in K.BASE_JOINTS:
         frame.add("joint", name=name, type=kind, axis=axis, damping=0.0, armature=0.0)
-
-
-def build_arena(layout: Layout, config: PhysicsConfig, view: int) -> ArenaBuilder:
-    """Shorthand for ``ArenaBuilder(layout, config, view)``."""
-    return ArenaBuilder(layout, config, view)

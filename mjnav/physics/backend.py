@@ -1,4 +1,4 @@
-"""``MujocoBackend``: the ``mjnav.env.Backend`` protocol carried out in physics.
+"""``MujocoBackend``: the ``mjnav.envs.env.Backend`` protocol carried out in physics.
 
 One decision step: each robot reads the tile ahead from its own camera's segmented
 tiles, the team plans with the grid rules on what it perceives
@@ -15,8 +15,6 @@ from typing import Any
 
 import numpy as np
 
-from mjnav.config import NavConfig
-from mjnav.maze import Cell, Layout
 from mjnav.physics import constants as K
 from mjnav.physics import planning as P
 from mjnav.physics.cameras import Cameras
@@ -25,7 +23,9 @@ from mjnav.physics.controller import DriveLimits, Pose, WaypointController
 from mjnav.physics.frames import cell_center
 from mjnav.physics.perception import segment_tiles
 from mjnav.physics.world import World
-from mjnav.tiles import observe_tiles, static_map
+from mjnav.world.config import NavConfig
+from mjnav.world.maze import Cell, Layout
+from mjnav.world.tiles import observe_tiles, static_map
 
 #: A leader has left a cell once its centre is this far (in cells) beyond the cell's edge
 #: plus its own radius, so a follower entering cannot touch it.

@@ -1,8 +1,8 @@
 """``PhysicsConfig``: the settings of the MuJoCo backend that the grid world lacks.
 
 Keyword arguments of ``mjnav.parallel_env(backend="mujoco", ...)`` that are fields of
-this class go here, the rest to ``mjnav.config.NavConfig``; both go through
-``mjnav.config.from_dict``, which names unknown keys and wrong types.
+this class go here, the rest to ``mjnav.world.config.NavConfig``; both go through
+``mjnav.world.config.from_dict``, which names unknown keys and wrong types.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from mjnav.config import ConfigError, from_dict
+from mjnav.world.config import ConfigError, from_dict
 
 PERCEPTION_MODES = ("camera", "oracle")
 
@@ -118,7 +118,7 @@ def split_overrides(
         ConfigError: an unknown key (with the closest known one) for ``mujoco``, or
             physics keys given to another backend.
     """
-    from mjnav.config import NavConfig
+    from mjnav.world.config import NavConfig
 
     nav_fields = set(NavConfig.__dataclass_fields__)
     if backend == "mujoco":

@@ -7,9 +7,9 @@ once attached to the arena each robot's names carry the prefix ``robot_<i>/``
 
 from __future__ import annotations
 
-from mjnav.data_files import data_dir
+from mjnav.world.data_files import data_dir
 
-#: The shipped ``assets`` folder (``mjnav.data_files``).
+#: The shipped ``assets`` folder (``mjnav.world.data_files``).
 ASSETS_DIR = data_dir("assets")
 ROBOT_XML = ASSETS_DIR / "robot.xml"
 

@@ -8,10 +8,7 @@ from __future__ import annotations
 
 import math
 
-from mjnav.maze import MOVES, Cell
-
-#: World heading (yaw, radians) of each move: up = north, down = south, left = west, right = east.
-MOVE_YAW: tuple[float, ...] = (math.pi / 2, -math.pi / 2, math.pi, 0.0)
+from mjnav.world.maze import MOVES, Cell
 
 
 def cell_center(cell: Cell, n_rows: int, cell_size: float) -> tuple[float, float]:

@@ -17,7 +17,7 @@ import sys
 import warnings
 from dataclasses import dataclass
 
-from mjnav.errors import UserError
+from mjnav.world.errors import UserError
 
 #: Headless backends, in the order ``select`` tries them.
 CANDIDATES: tuple[str, ...] = ("egl", "osmesa")

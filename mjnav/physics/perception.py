@@ -7,7 +7,7 @@ brightly each surface is lit: unsaturated bright = floor, unsaturated dark = wal
 (tops and sides), saturated green = goal pad, any other saturated hue = a robot.
 Each tile then votes over a window inside it, so a robot off its cell centre by up to
 a tenth of a cell (a sub-pixel shift of every tile at 8 px per tile) and the parallax
-of the wall tops do not change the answer. Precedence follows ``mjnav.tiles``: SELF
+of the wall tops do not change the answer. Precedence follows ``mjnav.world.tiles``: SELF
 (centre) over GOAL over AGENT over the static map.
 """
 
@@ -16,7 +16,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from mjnav.tiles import Tile
+from mjnav.world.tiles import Tile
 
 #: OpenCV hue (0..179) band of the goal pad's green; robots' paints lie outside it.
 GOAL_HUE = (45, 85)

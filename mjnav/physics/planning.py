@@ -2,7 +2,7 @@
 
 Each robot knows its own cell, the tile ahead of it in its own camera's tiles, and
 the target cell every other robot announces. Cells that some robot sees as WALL ahead
-form a "perceived walls" grid; ``mjnav.rules.resolve_moves`` on that grid and the
+form a "perceived walls" grid; ``mjnav.world.rules.resolve_moves`` on that grid and the
 announced targets says who drives (the same rules as the grid backend, so a correct
 perception gives the same cells). A follower whose target is still held by a robot
 that moves away records it as its leader and waits until it has left the cell.
@@ -15,10 +15,10 @@ from enum import IntEnum
 
 import numpy as np
 
-from mjnav.maze import Cell
 from mjnav.physics.frames import neighbour
-from mjnav.rules import resolve_moves
-from mjnav.tiles import Tile
+from mjnav.world.maze import Cell
+from mjnav.world.rules import resolve_moves
+from mjnav.world.tiles import Tile
 
 
 class Outcome(IntEnum):

@@ -1,6 +1,6 @@
 """The robot builder: one differential-drive robot as an ``mjcf.RootElement``.
 
-Loads ``assets/robot.xml``, paints it in the robot's colour (``mjnav.render.AGENT_RGB``,
+Loads ``assets/robot.xml``, paints it in the robot's colour (``mjnav.world.colors.AGENT_RGB``,
 shared with the grid renderer) and sets up its egocentric camera so that the floor it
 sees spans exactly ``view × view`` cells. The arena attaches it (``ArenaBuilder``).
 """
@@ -11,7 +11,7 @@ import math
 
 from mjnav.physics import constants as K
 from mjnav.physics.mj import mjcf
-from mjnav.render import agent_color
+from mjnav.world.colors import agent_color
 
 
 def ego_fovy(view: int, cell_size: float, height: float) -> float:
@@ -47,11 +47,3 @@ class RobotBuilder:
     @property
     def mjcf_model(self) -> mjcf.RootElement:
         return self._root
-
-    @property
-    def chassis(self) -> mjcf.Element:
-        return self._root.find("body", K.CHASSIS_BODY)
-
-    @property
-    def ego_camera(self) -> mjcf.Element:
-        return self._root.find("camera", K.EGO_CAMERA)

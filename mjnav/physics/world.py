@@ -11,13 +11,13 @@ import math
 
 import numpy as np
 
-from mjnav.maze import Cell, Layout
 from mjnav.physics import constants as K
 from mjnav.physics.arena import ArenaBuilder
 from mjnav.physics.config import PhysicsConfig
 from mjnav.physics.controller import Pose
 from mjnav.physics.frames import cell_of, wrap_angle
 from mjnav.physics.mj import mujoco
+from mjnav.world.maze import Cell, Layout
 
 #: Warnings that mean the simulation diverged (MuJoCo then resets the state itself).
 _FAULT_WARNINGS = (

@@ -1,8 +1,4 @@
-"""Physics tests render headless: pin EGL unless the caller chose a GL backend."""
-
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")
+"""Markers of the physics tests (tests/conftest.py pins the GL backend)."""
 
 
 def pytest_configure(config):

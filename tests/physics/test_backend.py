@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 
 import mjnav
-from mjnav.config import ConfigError, NavConfig
-from mjnav.maze import Layout, generate_layout
 from mjnav.physics.arena import ArenaBuilder
 from mjnav.physics.backend import MujocoBackend
 from mjnav.physics.config import PhysicsConfig
 from mjnav.physics.frames import cell_center
 from mjnav.physics.mj import mujoco
 from mjnav.physics.planning import Outcome
+from mjnav.world.config import ConfigError, NavConfig
+from mjnav.world.maze import Layout, generate_layout
 
 OPEN = Layout.from_text(
     """

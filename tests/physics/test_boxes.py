@@ -4,8 +4,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mjnav.maze import generate_layout
 from mjnav.physics.boxes import merge_wall_boxes, paint_boxes
+from mjnav.world.maze import generate_layout
 
 
 @settings(max_examples=300, deadline=None)

@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from mjnav.config import NavConfig
-from mjnav.maze import generate_layout
 from mjnav.physics.backend import MujocoBackend
 from mjnav.physics.config import PhysicsConfig
 from mjnav.physics.mj import mujoco
 from mjnav.physics.perception import segment_tiles
-from mjnav.tiles import Tile
+from mjnav.world.config import NavConfig
+from mjnav.world.maze import generate_layout
+from mjnav.world.tiles import Tile
 
 
 def place(backend: MujocoBackend, offsets: list[tuple[float, float]], yaws: list[float]) -> None:

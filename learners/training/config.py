@@ -1,0 +1,251 @@
+"""The configuration of an A3C run: env, policy architecture and hyperparameters.
+
+``TrainSpec`` bundles the three frozen dataclasses and keeps them consistent: the
+policy's view, agent count, message bits and position input are always those of the
+env. It round-trips through plain dicts (``to_dict`` / ``from_dict``) for
+``config.json`` and checkpoints.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from learners.networks.policy import PolicyConfig
+from mjnav.envs.registry import check_backend
+from mjnav.world.config import NavConfig, as_dict, from_dict
+
+#: PolicyConfig fields that are read off the env, never set on their own.
+ENV_DERIVED = ("view", "n_agents", "comm_bits", "observe_position")
+ALGORITHMS = ("a3c", "ppo")
+ADVANTAGE_NORMS = ("running", "batch", "none")
+LR_SCHEDULES = ("constant", "linear")
+
+
+@dataclass(frozen=True)
+class A3CConfig:
+    """Hyperparameters of asynchronous advantage actor-critic training."""
+
+    seed: int = 0
+    """Seed of the global models' initialisation and of every worker's streams."""
+    algorithm: str = "a3c"
+    """Update rule of the workers: ``a3c`` (one gradient per rollout, the paper's) or
+    ``ppo`` (clipped updates, ``epochs`` passes over each rollout; ``learners.training.ppo``)."""
+    epochs: int = 4
+    """PPO: passes over each rollout."""
+    minibatches: int = 1
+    """PPO: groups of env copies per pass (each one update)."""
+    clip: float = 0.2
+    """PPO: clip range of the probability ratio."""
+    workers: int = 2
+    """Worker processes (one torch thread each)."""
+    envs_per_worker: int = 32
+    """Env copies each worker steps together (the batch backend), one batched forward per
+    agent and step: 32 copies trained the paper's MLP policy 1.6× faster per core than 4."""
+    total_steps: int = 2_000_000
+    """Decision steps to train for, summed over all env copies (agent-steps = × n_agents)."""
+    t_max: int = 20
+    """Steps of each n-step rollout before an update."""
+    gamma: float = 0.99
+    """Discount factor."""
+    gae_lambda: float = 0.95
+    """λ of the generalised advantage estimates (1.0 gives the paper's n-step returns)."""
+    advantage_norm: str = "running"
+    """How actors' advantages are scaled: ``running`` (divided by a running RMS over the
+    worker's rollouts, ``learners.training.returns.RunningScale``), ``batch`` (zero mean, unit std
+    per rollout) or ``none``."""
+    team_reward: bool = True
+    """Train every agent on the team's summed reward (the paper's objective); False gives
+    each agent its own reward."""
+    minutes: float | None = None
+    """Wall-clock budget in minutes (None: only ``total_steps`` ends the run)."""
+    lr: float = 1e-4
+    """Adam learning rate (the paper's)."""
+    lr_schedule: str = "constant"
+    """``constant``, or ``linear``: the learning rate falls linearly to 0 over the run's
+    budget (``training_progress``: whichever of ``total_steps`` and ``minutes`` is
+    nearer its end). On the paper setting a flat-encoder probe ended at held-out team
+    success 0.81 with a constant rate and 0.96 with the linear one (issue 9): the last
+    policy of a constant-rate run is a noisy point of a still-moving walk."""
+    betas: tuple[float, float] = (0.9, 0.999)
+    """Adam β1, β2 (the paper's)."""
+    eps: float = 1e-8
+    """Adam ε (the paper's)."""
+    entropy_coef: float = 0.01
+    """Weight of the move policy's entropy bonus (at the start, with ``entropy_coef_end``)."""
+    entropy_coef_end: float | None = None
+    """With a value, the move entropy weight goes linearly from ``entropy_coef`` to it
+    over the run's budget (``training_progress``); None keeps it constant."""
+    message_entropy_coef: float = 0.01
+    """Weight of the message policy's entropy bonus."""
+    value_coef: float = 0.5
+    """Weight of both critics' squared-error loss."""
+    abstraction_coef: float = 1e-3
+    """Weight of the graph abstractor's loss (Σ_r ‖A_r‖_F or the RGAE reconstruction)."""
+    abstraction_warmup: int = 0
+    """Decision steps (all workers) before the abstraction loss applies; its weight then
+    ramps linearly to ``abstraction_coef`` over as many steps again (``abstraction_weight``).
+    Under Adam a consistent penalty moves its parameters at ~lr per update whatever its
+    coefficient; before the policy has learnt anything, the Frobenius penalty was the
+    only consistent gradient on the MLP's keep scores and emptied the graph (issue 9)."""
+    max_grad_norm: float = 40.0
+    """Clip each worker's gradient to this global L2 norm."""
+    eval_every: int = 50_000
+    """Steps between periodic evaluations (a row of metrics.csv each)."""
+    eval_episodes: int = 20
+    """Fixed-seed episodes per periodic evaluation."""
+    eval_seed: int = 1_000_000
+    """Seed of the first evaluation episode (apart from the training seeds)."""
+    eval_greedy: bool = False
+    """Evaluate with the most likely move, message symbol and abstraction instead of
+    sampled ones (``learners.networks.policy.set_greedy``)."""
+    checkpoint_every_s: float = 300.0
+    """Seconds between checkpoints (one is also written at the end)."""
+    max_restarts: int = 3
+    """Dead or hung workers restarted in all before training stops with an error."""
+    worker_timeout_s: float = 600.0
+    """A live worker that reports nothing for this long counts as hung."""
+
+    def __post_init__(self) -> None:
+        if self.abstraction_warmup < 0:
+            raise ValueError(
+                f"abstraction_warmup={self.abstraction_warmup!r} is invalid: expected ≥ 0"
+            )
+        positive = ("workers", "envs_per_worker", "total_steps", "t_max", "eval_every",
+                    "eval_episodes", "epochs", "minibatches")  # fmt: skip
+        for name in positive:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name}={value!r} is invalid: expected a positive integer")
+        for name in ("gamma", "gae_lambda"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(
+                    f"{name}={getattr(self, name)!r} is invalid: expected a value in [0, 1]"
+                )
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(
+                f"lr_schedule={self.lr_schedule!r} is invalid: expected one of {LR_SCHEDULES}"
+            )
+        if self.entropy_coef_end is not None and not self.entropy_coef_end >= 0:
+            raise ValueError(
+                f"entropy_coef_end={self.entropy_coef_end!r} is invalid: expected ≥ 0 or None"
+            )
+        if self.advantage_norm not in ADVANTAGE_NORMS:
+            raise ValueError(
+                f"advantage_norm={self.advantage_norm!r} is invalid: expected one of "
+                f"{ADVANTAGE_NORMS}"
+            )
+        if self.algorithm not in ALGORITHMS:
+            raise ValueError(
+                f"algorithm={self.algorithm!r} is invalid: expected one of {ALGORITHMS}"
+            )
+        if self.algorithm == "ppo" and self.minibatches > self.envs_per_worker:
+            raise ValueError(
+                f"minibatches={self.minibatches} is invalid: expected at most envs_per_worker="
+                f"{self.envs_per_worker} (a minibatch is a group of env copies)"
+            )
+        if not 0 < self.clip < 1:
+            raise ValueError(f"clip={self.clip!r} is invalid: expected a value in (0, 1)")
+        if self.minutes is not None and not self.minutes > 0:
+            raise ValueError(f"minutes={self.minutes!r} is invalid: expected > 0 or None")
+        for name in ("lr", "eps", "max_grad_norm", "checkpoint_every_s", "worker_timeout_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name}={getattr(self, name)!r} is invalid: expected > 0")
+        if not all(0.0 <= b < 1.0 for b in self.betas) or len(self.betas) != 2:
+            raise ValueError(f"betas={self.betas!r} is invalid: expected two values in [0, 1)")
+        if self.max_restarts < 0:
+            raise ValueError(f"max_restarts={self.max_restarts!r} is invalid: expected ≥ 0")
+
+
+@dataclass(frozen=True)
+class TrainSpec:
+    """Everything a run needs: the env, the policy architecture and the hyperparameters."""
+
+    env: NavConfig
+    policy: PolicyConfig
+    a3c: A3CConfig
+    backend: str = "grid"
+    """Env backend the workers train on: ``grid`` (the numpy batch) or ``mujoco``."""
+    physics: Mapping[str, Any] = field(default_factory=dict)
+    """MuJoCo backend options (``mjnav.physics.config.PhysicsConfig`` keys)."""
+
+    def __post_init__(self) -> None:
+        check_backend(self.backend)
+        if self.physics and self.backend != "mujoco":
+            raise ValueError(f"physics options {sorted(self.physics)} need backend='mujoco'")
+        if self.physics:
+            from mjnav.physics.config import PhysicsConfig
+
+            PhysicsConfig.from_dict(dict(self.physics))
+
+    @classmethod
+    def build(
+        cls,
+        env: NavConfig | None = None,
+        policy: Mapping[str, Any] | None = None,
+        a3c: Mapping[str, Any] | None = None,
+        backend: str = "grid",
+        physics: Mapping[str, Any] | None = None,
+    ) -> TrainSpec:
+        """A spec from an env config and override dicts; env-derived policy fields filled in."""
+        env = env or NavConfig(comm_bits=6)
+        overrides = dict(policy or {})
+        clash = sorted(set(overrides) & set(ENV_DERIVED))
+        if clash:
+            raise ValueError(
+                f"policy keys {clash} are read off the env; set them in the env config"
+            )
+        derived = {k: getattr(env, k) for k in ENV_DERIVED}
+        policy_config = _dataclass_from(PolicyConfig, {**overrides, **derived})
+        a3c_config = _dataclass_from(A3CConfig, dict(a3c or {}))
+        return cls(env, policy_config, a3c_config, backend, dict(physics or {}))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"env": as_dict(self.env), "policy": as_dict(self.policy), "a3c": as_dict(self.a3c),
+                "backend": self.backend, "physics": dict(self.physics)}  # fmt: skip
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> TrainSpec:
+        policy = {k: v for k, v in data.get("policy", {}).items() if k not in ENV_DERIVED}
+        return cls.build(NavConfig.from_dict(data.get("env", {})), policy, data.get("a3c", {}),
+                         data.get("backend", "grid"), data.get("physics", {}))  # fmt: skip
+
+
+def _dataclass_from(cls: type, values: dict[str, Any]) -> Any:
+    """``mjnav.world.config.from_dict`` (names and types checked), then tuples for list values."""
+    known = {f.name for f in dataclasses.fields(cls)}
+    tuples = {k: tuple(v) for k, v in values.items() if k in known and isinstance(v, list)}
+    return from_dict(cls, {**values, **tuples})
+
+
+def abstraction_weight(config: A3CConfig, step: int) -> float:
+    """The abstraction loss's weight after ``step`` decision steps (see ``abstraction_warmup``)."""
+    warmup = config.abstraction_warmup
+    if warmup == 0:
+        return config.abstraction_coef
+    return config.abstraction_coef * min(1.0, max(0.0, (step - warmup) / warmup))
+
+
+def training_progress(config: A3CConfig, step: int, wall_seconds: float) -> float:
+    """How far a run is through its budget, in [0, 1]: the larger of the step fraction
+    and (with ``minutes``) the wall-clock fraction."""
+    done = step / config.total_steps
+    if config.minutes is not None:
+        done = max(done, wall_seconds / (config.minutes * 60.0))
+    return min(1.0, max(0.0, done))
+
+
+def learning_rate(config: A3CConfig, progress: float) -> float:
+    """Adam's learning rate at ``progress`` (see ``lr_schedule``)."""
+    if config.lr_schedule == "linear":
+        return config.lr * (1.0 - progress)
+    return config.lr
+
+
+def entropy_weight(config: A3CConfig, progress: float) -> float:
+    """The move entropy bonus's weight at ``progress`` (see ``entropy_coef_end``)."""
+    if config.entropy_coef_end is None:
+        return config.entropy_coef
+    return config.entropy_coef + (config.entropy_coef_end - config.entropy_coef) * progress

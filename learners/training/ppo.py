@@ -1,0 +1,185 @@
+"""PPO updates (Schulman et al. 2017) of the same per-agent policies, inside the A3C workers.
+
+With ``algorithm = "ppo"`` a worker collects its ``t_max``-step rollout without a graph,
+computes GAE once, then makes ``epochs`` passes over it in ``minibatches`` groups of env
+copies, each pass replaying the team through the recorded observations (recurrent
+state from the rollout's start, reset where episodes ended) and optimising the clipped
+surrogate. Every minibatch's gradient goes to the shared Adam like an A3C update, so
+the process layout, the supervisor, checkpoints, evaluation and the Ray path are the
+trainer's; only the update rule differs.
+
+Why it is here: A3C's one gradient step per sample needed ~250k decision steps before
+a flat MLP policy left random level on 9×9 mazes; reusing each rollout for several
+clipped steps is the usual cure (the plain PPO of issue 9 solved the paper setting in
+15 minutes on one core).
+
+Messages in the replay: the receivers read exactly the bits the channel delivered
+(``relay`` keeps the forward values) with the gradient flowing to the senders' new
+straight-through bits, so the message networks are trained across agents as in A3C;
+each message policy's surrogate uses the log-probability of the symbol it sent.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from learners.networks.policy import PolicyOutput
+from learners.networks.team import TeamCarry
+from learners.training.config import TrainSpec, abstraction_weight, entropy_weight
+from learners.training.returns import masked_mean
+from learners.training.worker import (
+    Rollout,
+    WorkerState,
+    collect,
+    rollout_advantages,
+    scale_advantages,
+    values_of,
+)
+from mjnav.envs.batch import BatchGridWorld
+
+
+def replay(
+    policies: nn.ModuleList, rollout: Rollout, copies: np.ndarray, size: tuple[int, int]
+) -> list[list[PolicyOutput]]:
+    """The team's outputs (with gradients) at every step of ``rollout``, for ``copies``."""
+    start = TeamCarry(list(rollout.start_hidden), rollout.start_sent, ~rollout.active[0],
+                      rollout.last_moves[0])  # fmt: skip
+    team = start.take(torch.from_numpy(copies))
+    steps = []
+    for t, obs in enumerate(rollout.observations):
+        # Who had arrived and the last moves as recorded; the recurrent state and the
+        # sent bits are the replay's own, with their gradients.
+        team.arrived, team.last_moves = ~rollout.active[t][copies], rollout.last_moves[t][copies]
+        outputs = team.act(policies, obs.take(copies), size)
+        team.remember(outputs, rollout.terminated[t][copies] | rollout.truncated[t][copies])
+        steps.append(outputs)
+    return steps
+
+
+def clipped_surrogate(
+    logits: Tensor, actions: Tensor, old_log_probs: Tensor, weights: Tensor, clip: float,
+    active: Tensor | None = None,
+) -> tuple[Tensor, Tensor]:  # fmt: skip
+    """PPO's clipped objective as a loss, and the mean entropy, over (T, B) entries."""
+    log_probs = torch.log_softmax(logits, -1)
+    taken = log_probs.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
+    ratio = (taken - old_log_probs).exp()
+    surrogate = torch.minimum(ratio * weights, ratio.clamp(1 - clip, 1 + clip) * weights)
+    entropy = -(log_probs.exp() * log_probs).sum(-1)
+    return -masked_mean(surrogate, active), masked_mean(entropy, active)
+
+
+def old_log_probs(logits: Tensor, actions: Tensor) -> Tensor:
+    return torch.log_softmax(logits, -1).gather(-1, actions.unsqueeze(-1)).squeeze(-1)
+
+
+def minibatch_loss(
+    policies: nn.ModuleList, rollout: Rollout, copies: np.ndarray, targets: dict[str, Tensor],
+    spec: TrainSpec, abstraction_coef: float, entropy_coef: float | None = None,
+) -> tuple[Tensor, dict[str, float]]:  # fmt: skip
+    """The PPO loss of every agent's two networks on the env copies ``copies``; the
+    abstraction loss weighs ``abstraction_coef`` (``a3c_config.abstraction_weight``),
+    the move entropy ``entropy_coef`` (None: ``spec.a3c.entropy_coef``)."""
+    cfg = spec.a3c
+    if entropy_coef is None:
+        entropy_coef = cfg.entropy_coef
+    steps = replay(policies, rollout, copies, spec.env.size)
+    values = torch.stack([values_of(outputs) for outputs in steps])  # (T, b, N, 2)
+    adv, returns = targets["weights"][:, copies], targets["returns"][:, copies]
+    active = targets["active"][:, copies]
+    total, info = torch.zeros(()), {}
+    for i in range(len(policies)):
+        mine = [outputs[i] for outputs in steps]
+        weights = adv[..., i, 0]
+        logits = torch.stack([o.move_logits for o in mine])
+        policy, entropy = clipped_surrogate(
+            logits, targets["moves"][:, copies, i], targets["move_logp"][:, copies, i], weights,
+            cfg.clip, active[..., i],
+        )  # fmt: skip
+        value = 0.5 * (returns[..., i, 0] - values[..., i, 0]).square().mean()
+        abstraction = torch.stack([o.abstraction_loss for o in mine]).mean()
+        loss = policy + cfg.value_coef * value - entropy_coef * entropy
+        loss = loss + abstraction_coef * abstraction
+        info |= {f"agent{i}_policy": policy.item(), f"agent{i}_value": value.item(),
+                 f"agent{i}_entropy": entropy.item(), f"agent{i}_abstraction": abstraction.item()}  # fmt: skip
+        if mine[0].message_logits is not None:
+            weights = adv[..., i, 1]
+            logits = torch.stack([o.message_logits for o in mine])
+            m_policy, m_entropy = clipped_surrogate(
+                logits, targets["symbols"][:, copies, i], targets["symbol_logp"][:, copies, i],
+                weights, cfg.clip,
+            )  # fmt: skip
+            m_value = 0.5 * (returns[..., i, 1] - values[..., i, 1]).square().mean()
+            loss = loss + m_policy + cfg.value_coef * m_value - cfg.message_entropy_coef * m_entropy
+            info[f"agent{i}_message_entropy"] = m_entropy.item()
+        total = total + loss
+    info["total"] = total.item()
+    return total, info
+
+
+def rollout_targets(
+    rollout: Rollout, last: list[PolicyOutput], state: WorkerState, spec: TrainSpec
+) -> dict[str, Tensor]:
+    """Actor weights, returns, actions and the behaviour policy's log-probabilities."""
+    values = torch.stack([values_of(outputs) for outputs in rollout.outputs])
+    adv = rollout_advantages(rollout, values, values_of(last), spec)
+    active = torch.from_numpy(np.stack(rollout.active))
+    moves = torch.stack(rollout.moves)  # (T, B, N)
+    move_logits = torch.stack(
+        [torch.stack([o.move_logits for o in out], 1) for out in rollout.outputs]
+    )
+    targets = {
+        "weights": scale_advantages(adv, active, state, spec.a3c.advantage_norm),
+        "returns": adv + values, "moves": moves,
+        "move_logp": old_log_probs(move_logits, moves), "active": active,
+    }  # fmt: skip
+    if rollout.outputs[0][0].message_logits is not None:
+        symbols = torch.stack(
+            [torch.stack([o.message_symbol for o in out], 1) for out in rollout.outputs]
+        )
+        logits = torch.stack(
+            [torch.stack([o.message_logits for o in out], 1) for out in rollout.outputs]
+        )
+        targets |= {"symbols": symbols, "symbol_logp": old_log_probs(logits, symbols)}
+    return targets
+
+
+def ppo_rollout(
+    local: nn.ModuleList,
+    env: BatchGridWorld,
+    state: WorkerState,
+    spec: TrainSpec,
+    step: Callable[[], float],
+) -> tuple[Rollout, dict[str, float]]:
+    """Collect one rollout and make ``epochs × minibatches`` updates from it.
+
+    ``step()`` is called after each minibatch's backward pass: it applies ``local``'s
+    gradients (to the shared optimizer, in A3C's workers) and returns the gradient norm.
+    """
+    cfg = spec.a3c
+    state.detach()
+    with torch.no_grad():
+        rollout = collect(local, env, state, cfg.t_max)
+        last = state.team.act(local, state.obs, spec.env.size)
+    targets = rollout_targets(rollout, last, state, spec)
+    rng = np.random.default_rng(int(torch.randint(0, 2**31, ()).item()))
+    info: dict[str, float] = {}
+    for _ in range(cfg.epochs):
+        for copies in np.array_split(rng.permutation(env.num_envs), cfg.minibatches):
+            loss, info = minibatch_loss(
+                local,
+                rollout,
+                np.sort(copies),
+                targets,
+                spec,
+                abstraction_weight(cfg, state.global_step),
+                entropy_weight(cfg, state.progress),
+            )
+            local.zero_grad(set_to_none=True)
+            loss.backward()
+            info["grad_norm"] = step()
+    return rollout, info

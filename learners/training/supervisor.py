@@ -1,0 +1,307 @@
+"""The trainer's side of a run, shared by the local (process) and the Ray trainer.
+
+Both trainers hold the global models and an Adam in this process and differ only in
+how rollouts reach them: worker processes that write gradients into shared memory
+(``learners.training.a3c``), or Ray actors whose gradients this process applies
+(``learners.training.ray_a3c``). Everything else of a run is here, once:
+
+- ``open_run``: the run directory, the models and optimizer fresh or from
+  ``checkpoint.pt`` (``build``), ``config.json``, the curve trimmed to the checkpoint,
+  the TensorBoard writer;
+- ``worker_seed``: each worker's seed from the run's seed, its rank, the resume
+  generation and the restarts so far;
+- ``count_restart``: one more worker failure against ``max_restarts``, or the
+  ``TrainingError`` past it;
+- ``RunLoop``: the progress bar, the counters, the TensorBoard scalars of every
+  update, the periodic evaluations (``metrics.csv``), the checkpoints and the
+  wall-clock budget.
+
+Run directory: ``config.json`` (the ``TrainSpec``), ``checkpoint.pt``, ``metrics.csv``,
+``tb/``. A run moves between the two trainers in either direction.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import json
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from learners.evaluation.batch import evaluate_batch
+from learners.evaluation.metrics import METRICS
+from learners.networks.policy import make_policies
+from learners.training.checkpoint import load_checkpoint, save_checkpoint
+from learners.training.config import TrainSpec
+from learners.training.shared_adam import SharedAdam
+
+CSV_FIELDS = ("step", "agent_steps", "updates", "episodes", "wall_seconds") + tuple(
+    f"{m}{suffix}" for m in METRICS for suffix in ("", "_ci95")
+)
+#: Finished training episodes the TensorBoard episode scalars average over.
+WINDOW = 100
+
+
+class TrainingError(RuntimeError):
+    """Training cannot go on: a worker kept failing."""
+
+
+@dataclass
+class Counters:
+    """Progress of a run; saved in checkpoints and continued on resume."""
+
+    step: int = 0
+    updates: int = 0
+    episodes: int = 0
+    wall_seconds: float = 0.0
+    generation: int = 0
+    restarts: int = 0
+
+
+@dataclass
+class RunState:
+    spec: TrainSpec
+    run_dir: Path
+    models: torch.nn.ModuleList
+    optimizer: torch.optim.Adam
+    """A ``SharedAdam`` for the local trainer; the Ray learner's plain Adam (same
+    state_dict format)."""
+    counters: Counters = field(default_factory=Counters)
+
+
+def build(
+    spec: TrainSpec,
+    run_dir: Path,
+    make_optimizer: Callable[..., torch.optim.Adam] = SharedAdam,
+) -> RunState:
+    """Global models and optimizer, fresh or from ``run_dir/checkpoint.pt``.
+
+    ``make_optimizer(params, lr=, betas=, eps=)`` builds the optimizer; the Ray trainer
+    passes a plain Adam whose state_dict has the same format, so runs move between them.
+    """
+    torch.manual_seed(spec.a3c.seed)  # the parent's seeding block: model initialisation
+    models = make_policies(spec.policy)
+    models.share_memory()
+    cfg = spec.a3c
+    optimizer = make_optimizer(models.parameters(), lr=cfg.lr, betas=cfg.betas, eps=cfg.eps)
+    state = RunState(spec, run_dir, models, optimizer)
+    path = run_dir / "checkpoint.pt"
+    if path.exists():
+        payload = load_checkpoint(path, spec.to_dict())
+        models.load_state_dict(payload["models"])
+        optimizer.load_state_dict(payload["optimizer"])
+        state.counters = Counters(**payload["counters"])
+        state.counters.generation += 1  # resumed workers draw fresh streams
+        torch.set_rng_state(payload["rng"]["torch"])
+    return state
+
+
+def save(state: RunState) -> None:
+    save_checkpoint(
+        state.run_dir / "checkpoint.pt",
+        {
+            "models": state.models.state_dict(),
+            "optimizer": state.optimizer.state_dict(),
+            "counters": asdict(state.counters),
+            "rng": {"torch": torch.get_rng_state()},
+            "config": state.spec.to_dict(),
+        },
+    )
+
+
+@contextmanager
+def open_run(
+    spec: TrainSpec,
+    run_dir: str | Path,
+    make_optimizer: Callable[..., torch.optim.Adam] = SharedAdam,
+) -> Iterator[tuple[RunState, Any]]:
+    """The run's state (fresh or resumed) and its TensorBoard writer (None without
+    tensorboard); writes ``config.json`` and drops curve rows past the checkpoint."""
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    state = build(spec, run_dir, make_optimizer)
+    (run_dir / "config.json").write_text(json.dumps(spec.to_dict(), indent=2) + "\n")
+    trim_csv(run_dir / "metrics.csv", state.counters.step)
+    writer = tensorboard_writer(run_dir / "tb")
+    try:
+        yield state, writer
+    finally:
+        if writer is not None:
+            writer.close()
+
+
+def worker_seed(state: RunState, rank: int) -> int:
+    """The seed of worker ``rank``'s next stream: fresh after every resume and restart."""
+    c = state.counters
+    entropy = [state.spec.a3c.seed, rank, c.generation, c.restarts]
+    return int(np.random.SeedSequence(entropy).generate_state(1)[0])
+
+
+def count_restart(state: RunState, rank: int, what: str, how: str, detail: str = "") -> None:
+    """Count one failure of worker ``rank`` (``what`` happened; ``how`` it goes on).
+
+    Raises ``TrainingError`` naming the worker and the cause once ``max_restarts``
+    failures have been counted.
+    """
+    c, cap = state.counters, state.spec.a3c.max_restarts
+    if c.restarts >= cap:
+        raise TrainingError(
+            f"worker {rank} {what}, after {c.restarts} restart(s) of max_restarts={cap}; "
+            "training stopped" + (f"\n{detail}" if detail else "")
+        )
+    c.restarts += 1
+    tqdm.write(f"worker {rank} {what}; {how} ({c.restarts}/{cap})")
+
+
+class RunLoop:
+    """The bookkeeping of a trainer's loop: counters, bar, scalars, evaluations, checkpoints."""
+
+    def __init__(self, state: RunState, writer: Any, quiet: bool, desc: str):
+        self.state, self.writer = state, writer
+        c, cfg = state.counters, state.spec.a3c
+        self.bar = tqdm(total=cfg.total_steps, initial=c.step, unit="step", disable=quiet,
+                        desc=desc)  # fmt: skip
+        self.start, self.base_wall = time.monotonic(), c.wall_seconds
+        self.last_checkpoint = time.monotonic()
+        self.next_eval = (c.step // cfg.eval_every + 1) * cfg.eval_every
+        self.window: list[dict[str, float]] = []
+        self.row: dict[str, Any] = {}
+
+    def wall_seconds(self) -> float:
+        """Training wall time of the run, resumed sittings included."""
+        return self.base_wall + time.monotonic() - self.start
+
+    def out_of_time(self) -> bool:
+        """The wall-clock budget (``minutes``) is spent."""
+        minutes = self.state.spec.a3c.minutes
+        return minutes is not None and self.wall_seconds() >= minutes * 60.0
+
+    def record(
+        self,
+        steps: int,
+        episodes: list[dict[str, float]],
+        losses: dict[str, float],
+        updates: int = 1,
+        counted: Callable[[], None] | None = None,
+    ) -> None:
+        """One update's report: count it, then ``counted()`` (the trainer's own reaction:
+        share the counters with the workers, hand out the next task, test hooks), then
+        log, and evaluate or checkpoint when due."""
+        c, cfg = self.state.counters, self.state.spec.a3c
+        c.updates, c.step, c.episodes = (
+            c.updates + updates,
+            c.step + steps,
+            c.episodes + len(episodes),
+        )
+        c.wall_seconds = self.wall_seconds()
+        if counted is not None:
+            counted()
+        self.bar.update(steps)
+        self.window = (self.window + episodes)[-WINDOW:]
+        log_update(self.writer, self.state, losses, self.window)
+        if c.step >= self.next_eval:
+            self.next_eval = (c.step // cfg.eval_every + 1) * cfg.eval_every
+            self.row = record_evaluation(self.state, self.writer, self.bar)
+        if time.monotonic() - self.last_checkpoint > cfg.checkpoint_every_s:
+            save(self.state)
+            self.last_checkpoint = time.monotonic()
+
+    def finish(self) -> dict[str, Any]:
+        """The last evaluation (made now unless one was made at this step) and checkpoint."""
+        self.bar.close()
+        c = self.state.counters
+        c.wall_seconds = self.wall_seconds()
+        if self.row.get("step") != c.step:
+            self.row = record_evaluation(self.state, self.writer, None)
+        save(self.state)
+        return self.row
+
+
+def evaluate_now(state: RunState) -> dict[str, Any]:
+    """Evaluate a snapshot of the global models on fixed-seed grid episodes."""
+    spec, c = state.spec, state.counters
+    snapshot = copy.deepcopy(state.models).eval()
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # the workers own the cores; a second thread only contends
+    try:
+        # All episodes at once on the batch backend: the same mazes and metrics as
+        # learners.evaluation.evaluate, one batched forward per step instead of one per episode.
+        results = evaluate_batch(
+            snapshot, spec.env, spec.a3c.eval_episodes, seed=spec.a3c.eval_seed,
+            greedy=spec.a3c.eval_greedy, generator=torch.Generator().manual_seed(spec.a3c.eval_seed),
+        )  # fmt: skip
+    finally:
+        torch.set_num_threads(threads)
+    row: dict[str, Any] = {
+        "step": c.step, "agent_steps": c.step * spec.env.n_agents, "updates": c.updates,
+        "episodes": c.episodes, "wall_seconds": round(c.wall_seconds, 2),
+    }  # fmt: skip
+    for name, est in results.items():
+        row[name], row[f"{name}_ci95"] = est.mean, est.ci95
+    return row
+
+
+def append_csv(path: Path, row: dict[str, Any]) -> None:
+    new = not path.exists()
+    with path.open("a", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=CSV_FIELDS)
+        if new:
+            writer.writeheader()
+        writer.writerow(row)
+
+
+def trim_csv(path: Path, step: int) -> None:
+    """Drop curve rows written after the checkpoint a run resumes from."""
+    if not path.exists():
+        return
+    with path.open(newline="") as f:
+        rows = [r for r in csv.DictReader(f) if int(r["step"]) <= step]
+    path.unlink()
+    for row in rows:
+        append_csv(path, row)
+
+
+def record_evaluation(state: RunState, writer: Any, bar: Any) -> dict[str, Any]:
+    row = evaluate_now(state)
+    append_csv(state.run_dir / "metrics.csv", row)
+    if writer is not None:
+        for m in METRICS:
+            writer.add_scalar(
+                f"{'reward' if m == 'reward' else 'charts'}/eval_{m}", row[m], row["step"]
+            )
+    if bar is not None:
+        bar.set_postfix(success=f"{row['team_success']:.2f}", spl=f"{row['spl']:.2f}")
+    return row
+
+
+def tensorboard_writer(path: Path) -> Any:
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:  # optional: without tensorboard the CSV still has the curve
+        return None
+    return SummaryWriter(str(path))
+
+
+def log_update(writer: Any, state: RunState, losses: dict[str, float], window: list) -> None:
+    if writer is None:
+        return
+    c, n_agents = state.counters, state.spec.env.n_agents
+    for key, value in losses.items():
+        writer.add_scalar(f"losses/{key}", value, c.step)
+    rate = c.step / max(c.wall_seconds, 1e-9)
+    writer.add_scalar("charts/steps_per_second", rate, c.step)
+    writer.add_scalar("charts/agent_steps_per_second", rate * n_agents, c.step)
+    if window:
+        writer.add_scalar(
+            "reward/episode_reward", float(np.mean([e["reward"] for e in window])), c.step
+        )
+        for key in ("team_success", "timeout", "spl", "episode_length"):
+            writer.add_scalar(f"charts/{key}", float(np.mean([e[key] for e in window])), c.step)

@@ -1,0 +1,147 @@
+"""Training throughput: agent-steps/s of the whole A3C loop beside env-only and forward-only.
+
+For each policy (the paper's 8-layer R-GCN with no / MLP / RGAE abstraction, with 0 and
+6 message bits, and the quickstart's policy) one run of ``learners.training.a3c.train`` on the
+paper's setting (15×15, density 0.15, 2 agents, 7×7 view, 1024 steps; quickstart: its
+own 9×9 setting) with every worker: acting, learning and the parent's bookkeeping. The
+rate is taken from the moment every worker has reported once to the last update, so
+process start-up is not in it. Beside it, in the same run: the batch env alone with random
+moves (one process), and the team's forward pass alone (no gradients, one thread).
+
+    mjnav bench train [--seconds 30] [--backend grid|mujoco] [--only NAME]
+    mjnav bench train -- --seconds 30
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from learners.networks.policy import make_policies
+from learners.networks.team import team_step
+from learners.training.a3c import train
+from learners.training.config import TrainSpec
+from mjnav.envs.registry import BACKENDS
+from mjnav.envs.vector import make_batch_env
+from mjnav.experiments.scenario import find_scenario, load_scenario
+from mjnav.world.config import NavConfig
+
+PAPER_ENV = {"size": 15, "density": 0.15, "n_agents": 2, "view": 7, "max_steps": 1024}
+
+
+@dataclass(frozen=True)
+class Case:
+    name: str
+    env: dict[str, Any]
+    policy: dict[str, Any]
+    train: dict[str, Any]
+
+
+def cases() -> list[Case]:
+    """The paper's policy (from the learning_target scenario) × abstractors × bits, and
+    the quickstart's, each with its scenario's [train] table."""
+    paper = load_scenario(find_scenario("learning_target"))
+    quick = load_scenario(find_scenario("quickstart"))
+    out = []
+    for abstractor in ("none", "mlp", "rgae"):
+        for bits in (0, 6):
+            out.append(Case(f"paper 8 layers, {abstractor}, {bits} bits",
+                            {**PAPER_ENV, "comm_bits": bits},
+                            {**paper.policy, "abstractor": abstractor}, dict(paper.train)))  # fmt: skip
+    out.append(
+        Case("quickstart policy (9×9)", dict(quick.env), dict(quick.policy), dict(quick.train))
+    )
+    return out
+
+
+def loop_rate(case: Case, seconds: float, backend: str) -> tuple[float, int]:
+    """Agent-steps/s of the whole training loop and the worker count."""
+    train_table = {**case.train, "minutes": seconds / 60.0, "total_steps": 10**9,
+                   "eval_every": 10**9, "eval_episodes": 1, "checkpoint_every_s": 1e9}  # fmt: skip
+    spec = TrainSpec.build(NavConfig.from_dict(case.env), case.policy, train_table, backend)
+    marks: list[tuple[float, int]] = []
+
+    def on_update(sup: Any) -> None:
+        marks.append((time.monotonic(), sup.state.counters.step))
+
+    with tempfile.TemporaryDirectory() as tmp:
+        train(spec, tmp, quiet=True, on_update=on_update)
+    # From the moment every worker has reported once: the workers start together, so
+    # their first updates arrive together and a window opened at the very first one
+    # would count the others' steps in almost no time.
+    first = spec.a3c.workers - 1
+    if len(marks) < first + 2:
+        return float("nan"), spec.a3c.workers
+    (t0, s0), (t1, s1) = marks[first], marks[-1]
+    return (s1 - s0) * spec.env.n_agents / max(t1 - t0, 1e-9), spec.a3c.workers
+
+
+def env_rate(case: Case, seconds: float, backend: str) -> float:
+    """Agent-steps/s of the batch env alone (random moves and bits, one process)."""
+    config = NavConfig.from_dict(case.env)
+    copies = case.train.get("envs_per_worker", 32)
+    env = make_batch_env(config, copies, backend)
+    env.reset(0)
+    rng = np.random.default_rng(0)
+    bits = config.comm_bits
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        moves = rng.integers(0, 4, (copies, config.n_agents))
+        messages = rng.integers(0, 2, (copies, config.n_agents, bits)) if bits else None
+        env.step(moves, messages)
+        steps += copies
+    if hasattr(env, "close"):
+        env.close()
+    return steps * config.n_agents / (time.perf_counter() - start)
+
+
+@torch.no_grad()
+def forward_rate(case: Case, seconds: float) -> float:
+    """Agent-steps/s of the team's forward pass alone (one thread, batch of env copies)."""
+    config = NavConfig.from_dict(case.env)
+    spec = TrainSpec.build(config, case.policy, case.train)
+    copies = spec.a3c.envs_per_worker
+    env = make_batch_env(config, copies)
+    obs = env.reset(0)
+    policies = make_policies(spec.policy)
+    hidden = [p.initial_state(copies) for p in policies]
+    team_step(policies, obs, hidden, None, config.size)  # warm-up: numba loads its kernels
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        outputs = team_step(policies, obs, hidden, None, config.size)
+        hidden = [o.hidden for o in outputs]
+        steps += copies
+    return steps * config.n_agents / (time.perf_counter() - start)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="mjnav bench train", description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=30.0, help="training time per policy")
+    parser.add_argument("--backend", choices=tuple(BACKENDS), default="grid")
+    parser.add_argument("--only", help="run only the cases whose name contains this text")
+    args = parser.parse_args(argv)
+    threads = torch.get_num_threads()
+    print(f"training throughput, {args.backend} backend, {args.seconds:.0f} s of training per "
+          f"policy; env and forward rates on one process / one thread")  # fmt: skip
+    print(f"{'policy':<34} {'workers':>7} {'train loop':>12} {'env only':>12} {'forward only':>13}")
+    for case in cases():
+        if args.only and args.only not in case.name:
+            continue
+        rate, workers = loop_rate(case, args.seconds, args.backend)
+        torch.set_num_threads(1)
+        env = env_rate(case, min(3.0, args.seconds), args.backend)
+        forward = forward_rate(case, min(3.0, args.seconds))
+        torch.set_num_threads(threads)
+        print(f"{case.name:<34} {workers:>7} {rate:>12,.0f} {env:>12,.0f} {forward:>13,.0f}",
+              flush=True)  # fmt: skip
+    print("(agent-steps/s = decision steps × agents; the train loop counts every worker)")
+
+
+if __name__ == "__main__":
+    main()

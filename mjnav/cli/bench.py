@@ -1,0 +1,30 @@
+"""``mjnav bench``: print throughput figures (benchmarks, not tests)."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+from mjnav.bench import BENCHMARKS
+
+NAME = "bench"
+HELP = (
+    "Print benchmark figures: "
+    + "; ".join(f"'{name}' ({what})" for name, (_, what) in BENCHMARKS.items())
+    + ". Options after TARGET go to the benchmark (mjnav bench TARGET --help)."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("target", choices=tuple(BENCHMARKS), help="what to measure")
+    parser.add_argument(
+        "options",
+        nargs=argparse.REMAINDER,
+        help="the benchmark's own options, e.g. --seconds 30 (a leading -- is dropped)",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    module = importlib.import_module(f"mjnav.bench.{BENCHMARKS[args.target][0]}")
+    module.main([a for a in args.options if a != "--"])
+    return 0

@@ -1,0 +1,213 @@
+"""``mjnav run``: every phase of a scenario, resumable.
+
+Phases, each skipped when its output already exists:
+
+1. train every variant × seed (``<out>/<variant>/seed_<s>/``; a run interrupted
+   mid-way resumes from its checkpoint, a finished one has ``train_done.json``);
+2. evaluate every trained policy in every ``[[eval]]`` setting
+   (``<out>/<variant>/seed_<s>/eval/<name>.json``);
+3. record the rollout video of ``[video]`` (``<out>/videos/<variant>_seed<s>.mp4``);
+4. write the report (``<out>/report.md``, ``<out>/plots/*.png``), always anew.
+
+Output directory layout::
+
+    <out>/scenario.json                  the scenario's header and the command
+    <out>/<variant>/seed_<s>/config.json  resolved training config (TrainSpec)
+    <out>/<variant>/seed_<s>/checkpoint.pt, metrics.csv, tb/, train_done.json
+    <out>/<variant>/seed_<s>/eval/<name>.json
+    <out>/videos/*.mp4
+    <out>/report.md, <out>/plots/*.png
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import mjnav
+from mjnav.experiments.scenario import EvalSpec, Scenario, Variant
+from mjnav.experiments.training import make_agent, train_spec, trainer
+from mjnav.world.config import as_dict
+
+
+@dataclass(frozen=True)
+class Budget:
+    """Caps for quick or reduced runs; None keeps the scenario's value."""
+
+    total_steps: int | None = None
+    episodes: int | None = None
+    seeds: int | None = None
+    """Use only the first N seeds."""
+
+
+def seed_dir(out: Path, variant: Variant, seed: int) -> Path:
+    return out / variant.name / f"seed_{seed}"
+
+
+def run_scenario(
+    scenario: Scenario,
+    out: Path,
+    budget: Budget = Budget(),
+    command: str = "",
+    log: Callable[[str], None] = print,
+    quiet: bool = False,
+) -> Path:
+    """Run or resume every phase; returns the report's path."""
+    out.mkdir(parents=True, exist_ok=True)
+    seeds = scenario.header.seeds[: budget.seeds] if budget.seeds else scenario.header.seeds
+    _write_meta(scenario, out, command)
+    for variant in scenario.variants:
+        for seed in seeds:
+            train_phase(scenario, variant, seed, out, budget, log, quiet)
+            for spec in scenario.evals:
+                eval_phase(scenario, variant, seed, spec, out, budget, log)
+    for spec in scenario.evals:
+        for baseline in spec.baselines:
+            baseline_phase(scenario, spec, baseline, out, budget, log)
+    if scenario.video is not None:
+        video_phase(scenario, out, seeds[0], log)
+    return report_phase(scenario, out)
+
+
+def train_phase(scenario, variant, seed, out, budget, log, quiet) -> None:
+    train = trainer(scenario.header.trainer)  # ray joins RAY_ADDRESS when set (docs/ray.md)
+    directory = seed_dir(out, variant, seed)
+    done = directory / "train_done.json"
+    if done.exists():
+        log(f"[train] {variant.name} seed {seed}: done, skipped")
+        return
+    tables = scenario.variant_config(variant)
+    if budget.total_steps is not None:
+        tables["train"] = {**tables["train"], "total_steps": budget.total_steps}
+        tables["train"]["eval_every"] = min(tables["train"].get("eval_every", 50_000),
+                                            max(budget.total_steps // 2, 1))  # fmt: skip
+    if budget.episodes is not None:
+        tables["train"] = {
+            **tables["train"],
+            "eval_episodes": min(
+                tables["train"].get("eval_episodes", budget.episodes), budget.episodes
+            ),
+        }
+    spec = train_spec(tables, seed=seed, backend=scenario.header.backend)
+    resumed = (directory / "checkpoint.pt").exists()
+    log(
+        f"[train] {variant.name} seed {seed}: {'resuming' if resumed else 'starting'} "
+        f"({spec.a3c.total_steps:,} steps, {spec.a3c.workers} workers)"
+    )
+    row = train(spec, directory, quiet=quiet)
+    done.write_text(json.dumps(row, indent=2) + "\n")
+
+
+def eval_phase(scenario, variant, seed, spec: EvalSpec, out, budget, log) -> None:
+    from learners.evaluation.evaluate import write_json
+
+    path = seed_dir(out, variant, seed) / "eval" / f"{spec.name}.json"
+    if path.exists():
+        log(f"[eval] {variant.name} seed {seed} {spec.name}: done, skipped")
+        return
+    episodes = min(spec.episodes, budget.episodes) if budget.episodes else spec.episodes
+    env_cfg = scenario.eval_env(variant, spec)
+    log(f"[eval] {variant.name} seed {seed} {spec.name}: {episodes} episodes on {spec.backend}")
+    if spec.backend == "grid" and spec.batched:
+        results = _evaluate_batched(seed_dir(out, variant, seed), env_cfg, episodes, spec, seed)
+    else:
+        results = _evaluate_envs(seed_dir(out, variant, seed), env_cfg, episodes, spec, seed)
+    meta = {"variant": variant.name, "train_seed": seed, "backend": spec.backend,
+            "episodes": episodes, "seed": spec.seed, "greedy": spec.greedy,
+            "env": as_dict(env_cfg), "physics": dict(spec.physics)}  # fmt: skip
+    write_json(path, results, meta)
+
+
+def baseline_phase(scenario, spec: EvalSpec, baseline: str, out, budget, log) -> None:
+    """A baseline on the evaluation's episodes, stored as variant ``baseline-<name>``."""
+    from learners.evaluation.evaluate import evaluate, write_json
+
+    path = out / f"baseline-{baseline}" / "seed_0" / "eval" / f"{spec.name}.json"
+    if path.exists():
+        log(f"[eval] baseline {baseline} {spec.name}: done, skipped")
+        return
+    episodes = min(spec.episodes, budget.episodes) if budget.episodes else spec.episodes
+    env_cfg = scenario.eval_env(scenario.variants[0], spec)
+    log(f"[eval] baseline {baseline} {spec.name}: {episodes} episodes on {spec.backend}")
+    env = mjnav.parallel_env(spec.backend, config=env_cfg, **spec.physics)
+    try:
+        agent = make_agent(env, baseline=baseline, seed=0)
+        results = evaluate(env, agent, episodes, seed=spec.seed)
+    finally:
+        env.close()
+    meta = {"variant": f"baseline-{baseline}", "train_seed": 0, "backend": spec.backend,
+            "episodes": episodes, "seed": spec.seed, "greedy": spec.greedy,
+            "env": as_dict(env_cfg), "physics": dict(spec.physics)}  # fmt: skip
+    write_json(path, results, meta)
+
+
+def _evaluate_batched(run_dir: Path, env_cfg, episodes: int, spec: EvalSpec, seed: int):
+    import torch
+
+    from learners.evaluation.batch import evaluate_batch
+    from mjnav.experiments.training import check_env_matches, load_trained
+
+    trained, models = load_trained(run_dir)
+    check_env_matches(trained.env, env_cfg)
+    return evaluate_batch(models, env_cfg, episodes, seed=spec.seed, greedy=spec.greedy,
+                          generator=torch.Generator().manual_seed(seed))  # fmt: skip
+
+
+def _evaluate_envs(run_dir: Path, env_cfg, episodes: int, spec: EvalSpec, seed: int):
+    from learners.evaluation.evaluate import evaluate
+    from learners.evaluation.transfer import TransferObserver
+
+    env = mjnav.parallel_env(spec.backend, config=env_cfg, **spec.physics)
+    try:
+        agent = make_agent(env, run_dir=run_dir, greedy=spec.greedy, seed=seed)
+        observer = TransferObserver if spec.backend == "mujoco" else None
+        return evaluate(env, agent, episodes, seed=spec.seed, observer=observer)
+    finally:
+        env.close()
+
+
+def video_phase(scenario: Scenario, out: Path, seed: int, log) -> None:
+    from mjnav.media.video import record_rollout
+
+    spec = scenario.video
+    assert spec is not None
+    variant = scenario.variant(spec.variant) if spec.variant else scenario.variants[0]
+    path = out / "videos" / f"{variant.name}_seed{seed}_{spec.backend}.mp4"
+    if path.exists():
+        log(f"[video] {path.name}: done, skipped")
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    env_cfg = mjnav.NavConfig.from_dict({**scenario.variant_config(variant)["env"],
+                                         "max_steps": spec.max_steps})  # fmt: skip
+    env = mjnav.parallel_env(spec.backend, config=env_cfg, **spec.physics)
+    try:
+        agent = make_agent(env, run_dir=seed_dir(out, variant, seed), seed=seed)
+        frames = record_rollout(env, path, spec.max_steps, seed=spec.seed, policy=agent)
+    finally:
+        env.close()
+    log(f"[video] wrote {path} ({frames} frames)")
+
+
+def report_phase(scenario: Scenario, out: Path) -> Path:
+    from mjnav.experiments.report import write_report
+
+    meta = json.loads((out / "scenario.json").read_text())
+    return write_report(
+        out, title=scenario.name, description=scenario.header.description,
+        curves_metrics=scenario.report.curves, bars=scenario.report.bars,
+        command=meta.get("command", ""),
+    )  # fmt: skip
+
+
+def _write_meta(scenario: Scenario, out: Path, command: str) -> None:
+    meta: dict[str, Any] = {
+        **asdict(scenario.header),
+        "scenario_file": str(scenario.path),
+        "command": command,
+        "curves": list(scenario.report.curves),
+        "bars": list(scenario.report.bars),
+    }
+    (out / "scenario.json").write_text(json.dumps(meta, indent=2) + "\n")

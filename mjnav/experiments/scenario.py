@@ -1,0 +1,299 @@
+"""Scenario files: the paper's experiments as TOML that ``mjnav run`` executes.
+
+A scenario names a base configuration (``[env]``, ``[policy]``, ``[train]``), the
+variants it compares (``[[variant]]``, each overriding any of the three), the seeds
+every variant is trained with, the evaluations run on each trained policy
+(``[[eval]]``: backend, episodes, env and physics overrides), an optional rollout
+video (``[video]``) and what the report plots (``[report]``)::
+
+    [scenario]
+    name = "paper_fig2_abstraction"
+    description = "..."
+    seeds = [0, 1]
+
+    [env]
+    density = 0.15
+
+    [[variant]]
+    name = "mlp"
+    policy = { abstractor = "mlp" }
+
+    [[eval]]
+    name = "density_0.25"
+    episodes = 3000
+    env = { density = 0.25 }
+
+Every key is validated when the file is loaded: the configuration of every variant
+and of every evaluation is built once, so a typo fails before any training starts.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mjnav.envs.registry import check_backend
+from mjnav.experiments.training import TRAINERS
+from mjnav.world.config import ConfigError, NavConfig, from_dict
+from mjnav.world.data_files import data_dir
+
+SCENARIO_DIR = data_dir("scenarios")
+TABLES = ("scenario", "env", "policy", "train", "variant", "eval", "video", "report")
+
+
+@dataclass(frozen=True)
+class Header:
+    name: str
+    """Scenario name; the run directory is ``runs/<name>`` by default."""
+    description: str = ""
+    """What the scenario reproduces (the paper's figure and claim)."""
+    seeds: tuple[int, ...] = (0,)
+    """Training seeds of every variant."""
+    backend: str = "grid"
+    """Env backend the policies train on."""
+    trainer: str = "local"
+    """Training engine: ``local`` (torch.multiprocessing) or ``ray``."""
+
+
+@dataclass(frozen=True)
+class Variant:
+    name: str
+    env: dict[str, Any] = field(default_factory=dict)
+    policy: dict[str, Any] = field(default_factory=dict)
+    train: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class EvalSpec:
+    name: str
+    """Name of the evaluation (``eval/<name>.json`` in each seed's directory)."""
+    backend: str = "grid"
+    """``grid`` or ``mujoco``."""
+    episodes: int = 100
+    """Episodes, seeds ``seed .. seed + episodes - 1``."""
+    seed: int = 10_000
+    """First episode seed (apart from training seeds)."""
+    greedy: bool = False
+    """Most likely moves, message symbols and abstractions instead of sampled ones
+    (``learners.networks.policy.set_greedy``)."""
+    batched: bool = True
+    """Grid only: play all episodes at once (``learners.evaluation.batch``, same mazes, faster);
+    false plays them one by one exactly as the MuJoCo evaluations do, so that the two
+    backends see the same action samples (for transfer comparisons)."""
+    env: dict[str, Any] = field(default_factory=dict)
+    """Overrides of the training env (density, size, max_steps, ...)."""
+    physics: dict[str, Any] = field(default_factory=dict)
+    """MuJoCo backend options (perception = "camera" | "oracle", ...)."""
+    baselines: tuple[str, ...] = ()
+    """Baselines (``learners.evaluation.baselines``) played on the same episodes, reported beside
+    the learned policies as variants ``baseline-<name>``."""
+
+
+@dataclass(frozen=True)
+class VideoSpec:
+    backend: str = "mujoco"
+    variant: str = ""
+    """Variant whose first seed is filmed; empty for the first variant."""
+    seed: int = 10_000
+    """Episode seed."""
+    max_steps: int = 60
+    """Decision steps filmed at most."""
+    physics: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ReportSpec:
+    curves: tuple[str, ...] = ("reward", "timeout")
+    """Metrics plotted against training steps (columns of metrics.csv)."""
+    bars: tuple[str, ...] = ()
+    """Evaluations shown as bar charts of reward and timeout per variant."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    header: Header
+    env: dict[str, Any]
+    policy: dict[str, Any]
+    train: dict[str, Any]
+    variants: tuple[Variant, ...]
+    evals: tuple[EvalSpec, ...]
+    video: VideoSpec | None
+    report: ReportSpec
+    path: Path
+
+    @property
+    def name(self) -> str:
+        return self.header.name
+
+    def variant(self, name: str) -> Variant:
+        for v in self.variants:
+            if v.name == name:
+                return v
+        raise ConfigError(
+            f"scenario {self.name!r} has no variant {name!r}; it has {[v.name for v in self.variants]}"
+        )
+
+    def variant_config(self, variant: Variant) -> dict[str, dict[str, Any]]:
+        """The merged env/policy/train tables of one variant (base table, then overrides)."""
+        return {
+            "env": {**self.env, **variant.env},
+            "policy": {**self.policy, **variant.policy},
+            "train": {**self.train, **variant.train},
+        }
+
+    def eval_env(self, variant: Variant, spec: EvalSpec) -> NavConfig:
+        return NavConfig.from_dict({**self.variant_config(variant)["env"], **spec.env})
+
+
+def find_scenario(name_or_path: str | Path) -> Path:
+    """A scenario file by path, or by name among the shipped ``scenarios/`` (``data_dir``)."""
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise ConfigError(f"scenario file {str(path)!r} does not exist")
+        return path
+    candidate = SCENARIO_DIR / f"{name_or_path}.toml"
+    if not candidate.is_file():
+        known = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+        raise ConfigError(f"unknown scenario {str(name_or_path)!r}; known: {', '.join(known)}")
+    return candidate
+
+
+def parse_override(text: str) -> tuple[str, str, Any]:
+    """``"env.size=9"`` → ("env", "size", 9); the value is read as TOML (strings quoted)."""
+    key, sep, raw = text.partition("=")
+    table, dot, name = key.strip().partition(".")
+    if not sep or not dot or table not in ("scenario", "env", "policy", "train") or not name:
+        raise ConfigError(
+            f"override {text!r} is invalid: expected TABLE.KEY=VALUE with TABLE one of "
+            "scenario, env, policy, train (e.g. env.size=9)"
+        )
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()  # a bare word: take it as a string
+    return table, name, value
+
+
+def load_scenario(
+    name_or_path: str | Path, validate: bool = True, overrides: Sequence[str] = ()
+) -> Scenario:
+    """Load a scenario; ``overrides`` (``TABLE.KEY=VALUE``) replace base-table values."""
+    path = find_scenario(name_or_path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    for text in overrides:
+        table, name, value = parse_override(text)
+        data.setdefault(table, {})[name] = value
+    unknown = set(data) - set(TABLES)
+    if unknown:
+        raise ConfigError(f"{path}: unknown table(s) {sorted(unknown)}; expected {list(TABLES)}")
+    scenario = Scenario(
+        header=_section(path, "scenario", Header, data.get("scenario", {}), required=True),
+        env=_table(path, data, "env"),
+        policy=_table(path, data, "policy"),
+        train=_table(path, data, "train"),
+        variants=tuple(_variants(path, data.get("variant", []))),
+        evals=tuple(_section(path, "eval", EvalSpec, e) for e in _list(path, data, "eval")),
+        video=_section(path, "video", VideoSpec, data["video"]) if "video" in data else None,
+        report=_section(path, "report", ReportSpec, data.get("report", {})),
+        path=path,
+    )
+    if validate:
+        validate_scenario(scenario)
+    return scenario
+
+
+def _section(path: Path, name: str, cls: type, values: Any, required: bool = False) -> Any:
+    if not isinstance(values, Mapping):
+        raise ConfigError(f"{path}: [{name}] must be a table")
+    if required and not values:
+        raise ConfigError(f"{path}: missing [{name}] table")
+    try:
+        return from_dict(cls, values)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: [{name}] {exc}") from None
+
+
+def _table(path: Path, data: Mapping[str, Any], name: str) -> dict[str, Any]:
+    value = data.get(name, {})
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"{path}: [{name}] must be a table")
+    return dict(value)
+
+
+def _list(path: Path, data: Mapping[str, Any], name: str) -> list[Any]:
+    value = data.get(name, [])
+    if not isinstance(value, list):
+        raise ConfigError(f"{path}: [[{name}]] must be an array of tables")
+    return value
+
+
+def _variants(path: Path, values: Any) -> list[Variant]:
+    if not isinstance(values, list) or not values:
+        values = [{"name": "default"}] if values in ([], None) else values
+    variants = [_section(path, "variant", Variant, v) for v in values]
+    names = [v.name for v in variants]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"{path}: variant names repeat: {names}")
+    return variants
+
+
+def validate_scenario(scenario: Scenario) -> None:
+    """Build every configuration the scenario will use; raise on the first bad key."""
+    from mjnav.experiments.training import (
+        train_spec,  # lazily: torch is only needed past this point
+    )
+
+    where = scenario.path
+    h = scenario.header
+    if h.trainer not in TRAINERS:
+        raise ConfigError(
+            f"{where}: [scenario] trainer={h.trainer!r} is invalid: expected one of {tuple(TRAINERS)}"
+        )
+    if not h.seeds:
+        raise ConfigError(f"{where}: [scenario] seeds must list at least one seed")
+    for variant in scenario.variants:
+        merged = scenario.variant_config(variant)
+        try:
+            train_spec(merged, seed=h.seeds[0], backend=h.backend)
+        except ConfigError as exc:
+            raise ConfigError(f"{where}: variant {variant.name!r}: {exc}") from None
+        for spec in scenario.evals:
+            try:
+                scenario.eval_env(variant, spec)
+                _check_backend(spec.backend, spec.physics)
+            except ConfigError as exc:
+                raise ConfigError(f"{where}: eval {spec.name!r}: {exc}") from None
+    if scenario.video is not None:
+        if scenario.video.variant:
+            scenario.variant(scenario.video.variant)
+        _check_backend(scenario.video.backend, scenario.video.physics)
+    from learners.evaluation.baselines import BASELINES
+
+    for spec in scenario.evals:
+        unknown = [b for b in spec.baselines if b not in BASELINES]
+        if unknown:
+            raise ConfigError(
+                f"{where}: eval {spec.name!r}: unknown baselines {unknown}; expected names "
+                f"from {sorted(BASELINES)}"
+            )
+    eval_names = {e.name for e in scenario.evals}
+    missing = [b for b in scenario.report.bars if b not in eval_names]
+    if missing:
+        raise ConfigError(f"{where}: [report] bars name unknown evaluations {missing}")
+
+
+def _check_backend(backend: str, physics: Mapping[str, Any]) -> None:
+    check_backend(backend)
+    if physics:
+        if backend != "mujoco":
+            raise ConfigError(f"physics options {sorted(physics)} need backend='mujoco'")
+        from mjnav.physics.config import PhysicsConfig
+
+        from_dict(PhysicsConfig, physics)

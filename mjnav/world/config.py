@@ -1,0 +1,207 @@
+"""Configuration of the navigation world: one frozen dataclass for every backend.
+
+Keyword arguments of ``mjnav.parallel_env`` and the ``[env]`` table of a TOML scenario
+file both go through ``NavConfig.from_dict``, which rejects unknown keys and wrong
+types with an error that names them. A config is never mutated: derive a new one
+with ``dataclasses.replace`` or ``NavConfig.from_dict({**asdict(cfg), ...})``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import tomllib
+import types
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any, TypeVar
+
+from mjnav.world.maze import Layout
+
+
+class ConfigError(ValueError):
+    """A configuration key or value is not what it should be."""
+
+
+@dataclass(frozen=True)
+class NavConfig:
+    """The navigation world, shared by the grid and MuJoCo backends."""
+
+    size: tuple[int, int] = (15, 15)
+    """Maze size (H, W) in cells, border walls included; an int means a square maze."""
+    density: float = 0.15
+    """Fraction of interior cells that are clutter walls (0.15 train, 0.25 generalization)."""
+    n_agents: int = 2
+    """Number of robots, named robot_0, robot_1, ..."""
+    view: int = 7
+    """Side of the egocentric tile view in cells; odd, centred on the agent."""
+    max_steps: int = 1024
+    """Decision steps before the episode truncates for all agents."""
+    comm_bits: int = 0
+    """Bits per message (0 disables the channel; the paper uses 6, 10 and 12)."""
+    bit_flip_prob: float = 0.0
+    """Probability that the channel flips each bit of each delivered message."""
+    drop_prob: float = 0.0
+    """Probability that a message is lost on one link (it arrives as all zeros)."""
+    observe_position: bool = False
+    """Add the agent's own (row, col) to its observation as ``position``."""
+    reward_goal: float = 1.0
+    """Reward an agent receives once, on the step it reaches the goal."""
+    reward_team: float = 1.0
+    """Reward every agent receives when the last agent reaches the goal."""
+    reward_collision: float = 0.0
+    """Reward per collision (use a negative value for a penalty)."""
+    reward_step: float = 0.0
+    """Reward per step for every agent still on its way (negative for a time penalty)."""
+    layout: str | None = None
+    """A pinned maze in the text form of ``mjnav.world.maze.Layout``; None draws a new one per episode."""
+    max_layout_tries: int = 1000
+    """Draws before ``generate_layout`` gives up on a density that leaves no solvable maze."""
+
+    def __post_init__(self) -> None:
+        if isinstance(self.size, int) and not isinstance(self.size, bool):
+            object.__setattr__(self, "size", (self.size, self.size))
+        h, w = self.size
+        _check(h >= 3 and w >= 3, "size", self.size, "at least (3, 3)")
+        _check(0.0 <= self.density < 1.0, "density", self.density, "in [0, 1)")
+        _check(self.n_agents >= 1, "n_agents", self.n_agents, "at least 1")
+        _check(self.view >= 1 and self.view % 2 == 1, "view", self.view, "an odd integer ≥ 1")
+        _check(self.max_steps >= 1, "max_steps", self.max_steps, "at least 1")
+        _check(0 <= self.comm_bits <= 32, "comm_bits", self.comm_bits, "in 0..32")
+        _check(0.0 <= self.bit_flip_prob <= 1.0, "bit_flip_prob", self.bit_flip_prob, "in [0, 1]")
+        _check(0.0 <= self.drop_prob <= 1.0, "drop_prob", self.drop_prob, "in [0, 1]")
+        _check(self.max_layout_tries >= 1, "max_layout_tries", self.max_layout_tries, "≥ 1")
+        if self.layout is not None:
+            try:
+                pinned = Layout.from_text(self.layout)
+            except ValueError as exc:
+                raise ConfigError(f"layout: {exc}") from None
+            _check(
+                pinned.n_agents == self.n_agents,
+                "n_agents",
+                self.n_agents,
+                f"equal to the {pinned.n_agents} starts of the pinned layout",
+            )
+
+    @property
+    def pinned_layout(self) -> Layout | None:
+        """The parsed ``layout`` text, or None."""
+        return None if self.layout is None else Layout.from_text(self.layout)
+
+    @property
+    def agent_names(self) -> tuple[str, ...]:
+        return tuple(f"robot_{i}" for i in range(self.n_agents))
+
+    @property
+    def has_channel(self) -> bool:
+        """Whether observations carry messages (bits > 0 and someone to talk to)."""
+        return self.comm_bits > 0 and self.n_agents > 1
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> NavConfig:
+        return from_dict(cls, values)
+
+    @classmethod
+    def from_toml(cls, path: str | Path, table: str = "env") -> NavConfig:
+        return from_dict(cls, load_toml_table(path, table))
+
+
+def _check(ok: bool, key: str, value: object, expected: str) -> None:
+    if not ok:
+        raise ConfigError(f"{key}={value!r} is invalid: expected {expected}")
+
+
+T = TypeVar("T")
+
+
+def from_dict(cls: type[T], values: Mapping[str, Any]) -> T:
+    """Build the frozen dataclass ``cls`` from ``values``, checking every key and type."""
+    known = {f.name: f for f in fields(cls)}  # type: ignore[arg-type]
+    hints = typing.get_type_hints(cls)
+    kwargs: dict[str, Any] = {}
+    for key, value in values.items():
+        if key not in known:
+            close = difflib.get_close_matches(key, known, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ConfigError(
+                f"unknown {cls.__name__} key {key!r}{hint}; known keys: {', '.join(known)}"
+            )
+        kwargs[key] = coerce(key, value, hints[key])
+    return cls(**kwargs)
+
+
+def coerce(key: str, value: Any, annotation: Any) -> Any:
+    """Check ``value`` against a field annotation; ints are accepted for floats."""
+    origin = typing.get_origin(annotation)
+    args = typing.get_args(annotation)
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for member in (a for a in args if a is not type(None)):
+            try:
+                return coerce(key, value, member)
+            except ConfigError as exc:
+                errors.append(str(exc).split("expected ", 1)[-1])
+        raise ConfigError(f"{key}={value!r} has the wrong type: expected {' or '.join(errors)}")
+    if origin is tuple:
+        if key == "size" and _is_int(value):
+            value = (value, value)
+        if len(args) == 2 and args[1] is Ellipsis:
+            if not isinstance(value, (tuple, list)):
+                raise ConfigError(f"{key}={value!r} has the wrong type: expected a list")
+            return tuple(coerce(key, v, args[0]) for v in value)
+        if not isinstance(value, (tuple, list)) or len(value) != len(args):
+            raise ConfigError(f"{key}={value!r} has the wrong type: expected {len(args)} values")
+        return tuple(coerce(key, v, a) for v, a in zip(value, args, strict=True))
+    if origin is dict:
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{key}={value!r} has the wrong type: expected a table")
+        return dict(value)
+    if annotation is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key}={value!r} has the wrong type: expected true or false")
+        return value
+    if annotation is int:
+        if not _is_int(value):
+            raise ConfigError(f"{key}={value!r} has the wrong type: expected an integer")
+        return int(value)
+    if annotation is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{key}={value!r} has the wrong type: expected a number")
+        if value != value:  # NaN
+            raise ConfigError(f"{key}={value!r} is invalid: expected a number, not NaN")
+        return float(value)
+    if annotation is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key}={value!r} has the wrong type: expected a string")
+        return value
+    raise TypeError(f"no coercion for field {key!r} of type {annotation!r}")
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def load_toml_table(path: str | Path, table: str) -> dict[str, Any]:
+    """Read one table of a TOML file; a missing file or table raises ``ConfigError``."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"config file {str(path)!r} does not exist")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    if table not in data:
+        raise ConfigError(f"{path}: no [{table}] table")
+    if not isinstance(data[table], dict):
+        raise ConfigError(f"{path}: [{table}] must be a table")
+    return data[table]
+
+
+def as_dict(config: Any) -> dict[str, Any]:
+    """A plain dict of a config dataclass (tuples as lists), for JSON and TOML output."""
+    out = dataclasses.asdict(config)
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in out.items()}

@@ -1,0 +1,304 @@
+"""Scenario files, the mjnav commands end to end on a tiny budget, and resuming a run."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from mjnav.cli import main
+from mjnav.experiments.scenario import SCENARIO_DIR, load_scenario
+from mjnav.world.config import ConfigError
+
+TINY = """
+# tiny: a test scenario
+[scenario]
+name = "tiny"
+description = "two variants, one seed, a grid and a MuJoCo evaluation, a video"
+seeds = [3]
+
+[env]
+size = 7
+density = 0.0
+max_steps = 25
+comm_bits = 2
+
+[policy]
+encoder_layers = 1
+hidden = 8
+core_size = 16
+head_hidden = 16
+
+[train]
+workers = 1
+envs_per_worker = 2
+t_max = 5
+total_steps = 60
+eval_every = 30
+eval_episodes = 2
+
+[[variant]]
+name = "none"
+policy = { abstractor = "none" }
+
+[[variant]]
+name = "mlp"
+policy = { abstractor = "mlp" }
+
+[[eval]]
+name = "grid"
+episodes = 2
+baselines = ["random"]
+
+[[eval]]
+name = "mujoco_oracle"
+backend = "mujoco"
+episodes = 1
+physics = { perception = "oracle" }
+
+[video]
+backend = "mujoco"
+max_steps = 3
+
+[report]
+curves = ["reward", "timeout"]
+bars = ["grid"]
+"""
+
+
+def test_every_scenario_file_parses_and_validates():
+    files = sorted(SCENARIO_DIR.glob("*.toml"))
+    names = {p.stem for p in files}
+    assert {
+        "quickstart",
+        "paper_fig2_abstraction",
+        "paper_fig3_generalization",
+        "paper_fig4_relations",
+        "paper_fig5_comm",
+        "sim2grid",
+    } <= names
+    for path in files:
+        scenario = load_scenario(path)
+        assert scenario.name == path.stem
+        assert path.read_text().startswith("#"), (
+            f"{path.name} must say in its header what it reproduces"
+        )
+        assert scenario.variants and scenario.header.seeds
+
+
+@pytest.mark.parametrize(
+    ("edit", "match"),
+    [
+        (("density = 0.0", "densty = 0.0"), "unknown NavConfig key 'densty'"),
+        (("hidden = 8", "hiden = 8"), "hiden"),
+        (("t_max = 5", "t_max = 'five'"), "t_max"),
+        (('backend = "mujoco"\nepisodes = 1', 'backend = "pybullet"\nepisodes = 1'), "pybullet"),
+        (('bars = ["grid"]', 'bars = ["nowhere"]'), "nowhere"),
+        (("[report]", "[reprot]"), "reprot"),
+    ],
+)
+def test_bad_scenarios_name_the_key(tmp_path, edit, match):
+    path = tmp_path / "bad.toml"
+    path.write_text(TINY.replace(*edit))
+    with pytest.raises(ConfigError, match=match):
+        load_scenario(path)
+
+
+def test_cli_prints_one_line_for_a_bad_scenario(tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text(TINY.replace("density = 0.0", "densty = 0.0"))
+    assert main(["run", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "densty" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert main(["run", "no_such_scenario"]) == 2
+    assert "unknown scenario 'no_such_scenario'" in capsys.readouterr().err
+
+
+def test_cli_prints_one_line_when_training_fails(tmp_path, capsys, monkeypatch):
+    import mjnav.experiments.runner
+    from learners.training.supervisor import TrainingError
+
+    def failing(*args, **kwargs):
+        raise TrainingError("worker 0 died (killed by signal SIGKILL) after 3 restarts\ndetail")
+
+    monkeypatch.setattr(mjnav.experiments.runner, "run_scenario", failing)
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY)
+    assert main(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "worker 0 died (killed by signal SIGKILL)" in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("tiny")
+    path = root / "tiny.toml"
+    path.write_text(TINY)
+    out = root / "out"
+    assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
+    return path, out
+
+
+def test_run_writes_every_phase(tiny_run):
+    _, out = tiny_run
+    for variant in ("none", "mlp"):
+        seed = out / variant / "seed_3"
+        assert (seed / "checkpoint.pt").exists() and (seed / "train_done.json").exists()
+        rows = (seed / "metrics.csv").read_text().splitlines()
+        assert rows[0].startswith("step,") and len(rows) >= 3  # header + two evaluations
+        grid = json.loads((seed / "eval" / "grid.json").read_text())
+        assert grid["metrics"]["team_success"]["n"] == 2 and grid["backend"] == "grid"
+        physics = json.loads((seed / "eval" / "mujoco_oracle.json").read_text())
+        assert "perception_accuracy" in physics["metrics"] and physics["physics"] == {
+            "perception": "oracle"
+        }
+    assert list((out / "videos").glob("*.mp4"))
+    report = (out / "report.md").read_text()
+    assert "## Evaluation `grid`" in report and "Sim-to-grid transfer" in report
+    baseline = json.loads((out / "baseline-random" / "seed_0" / "eval" / "grid.json").read_text())
+    assert baseline["metrics"]["team_success"]["n"] == 2 and baseline["seed"] == grid["seed"]
+    assert "| baseline-random | 1 |" in report
+    for png in ("curve_reward.png", "curve_timeout.png", "bars_grid.png"):
+        assert (out / "plots" / png).stat().st_size > 1000
+
+
+def test_report_command_keeps_the_videos_section(tiny_run, capsys):
+    _, out = tiny_run
+    (video,) = sorted((out / "videos").glob("*.mp4"))
+    (out / "report.md").unlink()
+    assert main(["report", str(out)]) == 0
+    report = (out / "report.md").read_text()
+    assert "## Videos" in report and f"(videos/{video.name})" in report
+    assert "## Evaluation `grid`" in report
+
+
+def test_rerun_skips_what_is_done(tiny_run, capsys):
+    path, out = tiny_run
+    before = {p: p.stat().st_mtime_ns for p in out.rglob("*.json") if "eval" in p.parts}
+    assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
+    log = capsys.readouterr().out
+    # train + two evals per variant, the baseline's eval, the video
+    assert log.count("done, skipped") == 2 * (1 + 2) + 1 + 1
+    assert before == {p: p.stat().st_mtime_ns for p in before}
+
+
+def test_interrupted_training_resumes_from_its_checkpoint(tiny_run, capsys):
+    path, out = tiny_run
+    seed = out / "none" / "seed_3"
+    (seed / "train_done.json").unlink()
+    (seed / "eval" / "grid.json").unlink()
+    steps_before = [
+        int(r.split(",")[0]) for r in (seed / "metrics.csv").read_text().splitlines()[1:]
+    ]
+    assert main(["run", str(path), "--out", str(out), "--quiet", "--total-steps", "120"]) == 0
+    assert "none seed 3: resuming" in capsys.readouterr().out
+    steps = [int(r.split(",")[0]) for r in (seed / "metrics.csv").read_text().splitlines()[1:]]
+    assert steps[: len(steps_before)] == steps_before and steps[-1] >= 120 > steps_before[-1]
+    assert (seed / "eval" / "grid.json").exists()
+
+
+def test_eval_video_transfer_and_report_commands(tiny_run, tmp_path, capsys):
+    _, out = tiny_run
+    run_dir = str(out / "mlp" / "seed_3")
+    assert (
+        main(["eval", "--run", run_dir, "--episodes", "2", "--json", str(tmp_path / "g.json")]) == 0
+    )
+    assert (
+        main(
+            [
+                "eval",
+                "--run",
+                run_dir,
+                "--backend",
+                "mujoco",
+                "--perception",
+                "camera",
+                "--episodes",
+                "1",
+                "--density",
+                "0.25",
+                "--size",
+                "9",
+            ]
+        )
+        == 0
+    )
+    assert "perception_accuracy" in capsys.readouterr().out
+    assert main(["video", "--run", run_dir, "--steps", "2", "--out", str(tmp_path / "v.mp4")]) == 0
+    assert (tmp_path / "v.mp4").stat().st_size > 0
+    assert (
+        main(["transfer", "--run", run_dir, "--episodes", "1", "--json", str(tmp_path / "t.json")])
+        == 0
+    )
+    data = json.loads((tmp_path / "t.json").read_text())
+    assert set(data) >= {"grid", "mujoco_camera", "mujoco_oracle"}
+    assert main(["report", str(out)]) == 0
+    # A user's mistakes: one line, exit code 2.
+    capsys.readouterr()
+    assert main(["eval", "--run", str(tmp_path / "nothing"), "--episodes", "1"]) == 2
+    assert main(["eval", "--run", run_dir, "--perception", "oracle"]) == 2
+    assert main(["report", str(tmp_path / "nothing")]) == 2
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    assert main(["eval", "--run", str(bad), "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "corrupt" in err and len(err.strip().splitlines()) == 4
+
+
+def test_train_command(tmp_path, capsys):
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY)
+    out = tmp_path / "train"
+    assert (
+        main(
+            [
+                "train",
+                str(path),
+                "--variant",
+                "none",
+                "--total-steps",
+                "20",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
+    assert "trained tiny/none seed 3" in capsys.readouterr().out
+    assert (out / "checkpoint.pt").exists() and (out / "config.json").exists()
+    assert main(["train", str(path), "--variant", "nope"]) == 2
+    assert Path(out / "metrics.csv").exists()
+
+
+def test_train_stops_on_its_wall_clock_budget(tmp_path, capsys):
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY)
+    out = tmp_path / "timed"
+    args = ["train", str(path), "--variant", "none", "--total-steps", "100000000",
+            "--minutes", "0.05", "--out", str(out), "--quiet"]  # fmt: skip
+    assert main(args) == 0
+    rows = (out / "metrics.csv").read_text().splitlines()
+    header, last = rows[0].split(","), rows[-1].split(",")
+    seconds = float(last[header.index("wall_seconds")])
+    assert 2.0 <= seconds < 60.0  # stopped on time (3 s), far before the step budget
+    assert int(last[header.index("step")]) < 100_000_000
+    assert main(["train", str(path), "--minutes", "-1", "--out", str(out)]) == 2
+    assert "--minutes must be positive" in capsys.readouterr().err
+
+
+def test_overrides_replace_base_values_and_are_checked(tmp_path):
+    from mjnav.experiments.scenario import parse_override
+
+    assert parse_override("env.size=9") == ("env", "size", 9)
+    assert parse_override("policy.relations='local8'") == ("policy", "relations", "local8")
+    assert parse_override("policy.abstractor=rgae") == ("policy", "abstractor", "rgae")
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY)
+    scenario = load_scenario(path, overrides=["env.size=9", "train.lr=0.001"])
+    assert scenario.env["size"] == 9 and scenario.train["lr"] == 0.001
+    with pytest.raises(ConfigError, match="TABLE.KEY=VALUE"):
+        load_scenario(path, overrides=["size=9"])
+    with pytest.raises(ConfigError, match="sise"):
+        load_scenario(path, overrides=["env.sise=9"])

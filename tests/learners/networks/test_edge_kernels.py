@@ -1,0 +1,159 @@
+"""The fused edge kernels give the torch path's values and gradients (``learners.networks.edge_kernels``)."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+
+from learners.networks import edge_kernels
+from learners.networks.abstractors import KeptEdges, MLPAbstractor, edge_index
+from learners.networks.observations import ObservationBatch
+from learners.networks.policy import AgentPolicy, PolicyConfig
+from learners.networks.rgcn import RGCN
+from mjnav.world.graph import node_features, view_adjacency
+
+torch.set_num_threads(1)
+VIEW = 5
+
+
+def _views(batch: int, seed: int, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
+    rng = np.random.default_rng(seed)
+    tiles = rng.integers(0, 4, size=(batch, VIEW, VIEW))
+    tiles[:, VIEW // 2, VIEW // 2] = 4
+    features = torch.from_numpy(node_features(tiles)).to(dtype)
+    adjacency = torch.from_numpy(view_adjacency(VIEW).astype(np.float64)).to(dtype)
+    return features, adjacency
+
+
+def _pair(bias: float, dtype: torch.dtype) -> tuple[MLPAbstractor, MLPAbstractor]:
+    torch.manual_seed(0)
+    fused = MLPAbstractor(8, 14).to(dtype)
+    with torch.no_grad():
+        fused.out.bias.fill_(bias)
+    reference = copy.deepcopy(fused)
+    reference.fused = False
+    return fused, reference
+
+
+# Training at bias -4.5: ~1% of the scored edges kept, so a node's ~100 edges all drop
+# about a third of the time, and both branches of the node removal run. Greedy eval at
+# 0: the sign of each score decides.
+@pytest.mark.parametrize(("training", "bias"), [(True, -4.5), (False, 0.0)])
+def test_fused_abstractor_equals_the_torch_path_with_its_gradients(training, bias):
+    features, adjacency = _views(6, 0, torch.float64)
+    h = torch.randn(
+        6, VIEW * VIEW, 8, dtype=torch.float64, generator=torch.Generator().manual_seed(1)
+    )
+    results = []
+    for abstractor in _pair(bias, torch.float64):
+        abstractor.train(training)
+        abstractor.greedy = not training
+        x = h.clone().requires_grad_()
+        out = abstractor(x, adjacency, features, torch.Generator().manual_seed(2))
+        weights = torch.randn(out.edges.weight.shape, dtype=x.dtype,
+                              generator=torch.Generator().manual_seed(3))  # fmt: skip
+        mask_weights = torch.randn(out.node_mask.shape, dtype=x.dtype,
+                                   generator=torch.Generator().manual_seed(4))  # fmt: skip
+        objective = (out.edges.weight * weights).sum() + (out.node_mask * mask_weights).sum()
+        grads = []
+        if training:  # greedy, the keep decisions are hard thresholds: no gradient
+            (objective + 3.0 * out.loss).backward()
+            grads = [x.grad] + [p.grad for p in abstractor.parameters()]
+        results.append((out, grads))
+    (fast, fast_grads), (ref, ref_grads) = results
+    assert fast.edges.mixing is not None and ref.edges.mixing is None
+    assert torch.equal(fast.edges.weight, ref.edges.weight)
+    assert torch.equal(fast.node_mask, ref.node_mask)
+    if training:  # some nodes removed, not all
+        assert 0 < (ref.node_mask == 0).sum().item() < ref.node_mask.numel() - 6
+    torch.testing.assert_close(fast.loss, ref.loss)
+    for a, b in zip(fast_grads, ref_grads, strict=True):
+        assert b.abs().sum() > 0
+        torch.testing.assert_close(a, b)
+
+
+def test_fused_abstractor_draws_the_same_noise_as_the_torch_path():
+    features, adjacency = _views(4, 5, torch.float32)
+    h = torch.randn(4, VIEW * VIEW, 8, generator=torch.Generator().manual_seed(6))
+    fused, reference = _pair(0.0, torch.float32)
+    a = fused(h, adjacency, features, torch.Generator().manual_seed(7))
+    b = reference(h, adjacency, features, torch.Generator().manual_seed(7))
+    c = fused(h, adjacency, features, torch.Generator().manual_seed(8))
+    assert torch.equal(a.edges.weight, b.edges.weight)
+    assert not torch.equal(a.edges.weight, c.edges.weight)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_fused_mixing_equals_the_torch_path_with_fractional_weights(dtype):
+    # Weights in [0, 1.5): degrees under, at and over 1 (the clamp of 1 / max(c, 1)).
+    features, adjacency = _views(3, 9, dtype)
+    edges = edge_index(adjacency)
+    weight = torch.rand(3, len(edges.mixing_node), dtype=dtype,
+                        generator=torch.Generator().manual_seed(10)) * 1.5  # fmt: skip
+    weight[0, :40] = 1.0
+    torch.manual_seed(0)
+    layer = RGCN(8, 8, 14, num_layers=1, num_bases=3, residual=True).to(dtype)
+    h = torch.randn(3, VIEW * VIEW, 8, dtype=dtype, generator=torch.Generator().manual_seed(11))
+    results = []
+    for mixing in (edges.mixing, None):
+        w = weight.clone().requires_grad_()
+        x = h.clone().requires_grad_()
+        kept = KeptEdges(edges.mixing_node, edges.mixing_neighbour, edges.mixing_relation, w,
+                         VIEW * VIEW, 14, mixing)  # fmt: skip
+        layer.zero_grad()
+        out = layer(x, kept)
+        (out * torch.linspace(-1, 1, out.numel(), dtype=dtype).view_as(out)).sum().backward()
+        results.append((out.detach(), w.grad, x.grad, layer.layers[0].comp.grad.clone()))
+    for a, b in zip(*results, strict=True):
+        torch.testing.assert_close(a, b)
+
+
+def test_mixed_adjacency_passes_gradcheck():
+    _, adjacency = _views(1, 0, torch.float64)
+    edges = edge_index(adjacency)
+    generator = torch.Generator().manual_seed(12)
+    weight = (torch.rand(2, len(edges.mixing_node), dtype=torch.float64, generator=generator)
+              * 0.3 + 0.2).requires_grad_()  # fmt: skip
+    comp = torch.randn(14, 2, dtype=torch.float64, generator=generator, requires_grad=True)
+    assert torch.autograd.gradcheck(
+        lambda w, c: edge_kernels.mixed_adjacency(w, c, edges.mixing), (weight, comp)
+    )
+
+
+def test_edge_scores_pass_gradcheck():
+    _, adjacency = _views(1, 0, torch.float64)
+    edges = edge_index(adjacency)
+    generator = torch.Generator().manual_seed(13)
+    shape = (2, VIEW * VIEW, 4)
+    target = torch.randn(shape, dtype=torch.float64, generator=generator, requires_grad=True)
+    source = torch.randn(shape, dtype=torch.float64, generator=generator, requires_grad=True)
+    weight = torch.randn(14, 4, dtype=torch.float64, generator=generator, requires_grad=True)
+    bias = torch.randn(14, dtype=torch.float64, generator=generator, requires_grad=True)
+    assert torch.autograd.gradcheck(
+        lambda t, s, w, b: edge_kernels.edge_scores(t, s, w, b, edges.pairs),
+        (target, source, weight, bias),
+    )
+
+
+def test_the_policy_acts_the_same_with_and_without_the_kernels():
+    config = PolicyConfig(view=VIEW, hidden=8, num_bases=2, encoder_layers=2, comm_bits=2)
+    torch.manual_seed(0)
+    fast = AgentPolicy(config)
+    slow = copy.deepcopy(fast)
+    slow.perception.abstractor.fused = False
+    features, _ = _views(5, 14, torch.float32)
+    obs = ObservationBatch(features=features, messages=torch.zeros(5, 2), position=None)
+    a = fast(obs, generator=torch.Generator().manual_seed(15))
+    b = slow(obs, generator=torch.Generator().manual_seed(15))
+    torch.testing.assert_close(a.move_logits, b.move_logits)
+    torch.testing.assert_close(a.message_logits, b.message_logits)
+
+
+def test_kernels_only_take_cpu_floating_tensors():
+    assert edge_kernels.fused_available(torch.zeros(2), torch.zeros(3))
+    assert edge_kernels.fused_available(torch.zeros(2, dtype=torch.float64))
+    assert not edge_kernels.fused_available(torch.zeros(2, dtype=torch.float16))
+    assert not edge_kernels.fused_available(torch.zeros(2), torch.zeros(2, dtype=torch.float64))

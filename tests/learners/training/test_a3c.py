@@ -1,0 +1,149 @@
+"""A3C end to end on a tiny maze: train, resume, and dead workers (spawned processes)."""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+
+import pytest
+
+from learners.evaluation.metrics import METRICS
+from learners.training.a3c import train
+from learners.training.checkpoint import load_checkpoint
+from learners.training.config import A3CConfig, TrainSpec
+from learners.training.supervisor import TrainingError, build, save
+from learners.training.worker import collect, start_worker
+from mjnav.world.config import NavConfig
+
+TINY_POLICY = {"hidden": 8, "encoder_layers": 2, "core_size": 16, "head_hidden": 8}
+
+
+def tiny_spec(**a3c) -> TrainSpec:
+    env = NavConfig(size=(7, 7), view=5, comm_bits=2, max_steps=20)
+    base = {"workers": 1, "envs_per_worker": 2, "total_steps": 400, "eval_every": 200,
+            "eval_episodes": 2, "max_restarts": 0}  # fmt: skip
+    return TrainSpec.build(env, TINY_POLICY, {**base, **a3c})
+
+
+def steps_in_csv(run_dir) -> list[int]:
+    with (run_dir / "metrics.csv").open() as f:
+        return [int(row["step"]) for row in csv.DictReader(f)]
+
+
+def test_train_then_resume_continues_counters_and_curve(tmp_path):
+    row = train(tiny_spec(), tmp_path, quiet=True)
+    assert row["step"] == 400 and 0.0 <= row["team_success"] <= 1.0
+    assert steps_in_csv(tmp_path) == [200, 400]
+    assert (tmp_path / "config.json").exists()
+    first = load_checkpoint(tmp_path / "checkpoint.pt")["counters"]
+    assert first["step"] == 400 and first["updates"] == 10
+    train(tiny_spec(total_steps=600), tmp_path, quiet=True)
+    resumed = load_checkpoint(tmp_path / "checkpoint.pt")["counters"]
+    assert resumed["step"] == 600 and resumed["updates"] == 15 and resumed["generation"] == 1
+    assert steps_in_csv(tmp_path) == [200, 400, 600]
+
+
+def test_worker_episode_rows_use_the_evaluation_metric_names():
+    spec = tiny_spec()
+    env, local, state = start_worker(spec, seed=0)
+    rollout = collect(local, env, state, spec.env.max_steps)  # every copy ends by then
+    assert len(rollout.episodes) >= env.num_envs
+    for row in rollout.episodes:
+        assert {"episode_length", "spl", "team_success", "timeout"} <= set(row)
+        assert set(row) <= set(METRICS), set(row) - set(METRICS)
+        assert 1 <= row["episode_length"] <= spec.env.max_steps
+
+
+def kill_worker_once(sup) -> None:
+    if not getattr(kill_worker_once, "done", False):
+        os.kill(sup.procs[0].pid, signal.SIGKILL)
+        kill_worker_once.done = True  # type: ignore[attr-defined]
+
+
+def test_a_killed_worker_stops_training_with_its_name_and_cause(tmp_path):
+    kill_worker_once.done = False  # type: ignore[attr-defined]
+    with pytest.raises(TrainingError, match=r"worker 0 died \(killed by signal SIGKILL\)"):
+        train(tiny_spec(total_steps=100_000), tmp_path, quiet=True, on_update=kill_worker_once)
+
+
+def test_a_killed_worker_is_restarted_when_allowed(tmp_path):
+    kill_worker_once.done = False  # type: ignore[attr-defined]
+    row = train(tiny_spec(max_restarts=1), tmp_path, quiet=True, on_update=kill_worker_once)
+    assert row["step"] >= 400
+    assert load_checkpoint(tmp_path / "checkpoint.pt")["counters"]["restarts"] == 1
+
+
+def test_an_incompatible_run_directory_is_refused(tmp_path):
+    save(build(tiny_spec(), tmp_path))  # a checkpoint without spawning anyone
+    env = NavConfig(size=(7, 7), view=5, comm_bits=3, max_steps=20)
+    other = TrainSpec.build(env, TINY_POLICY, {"workers": 1, "total_steps": 80})
+    with pytest.raises(ValueError, match="env.comm_bits: checkpoint 2, asked 3"):
+        train(other, tmp_path, quiet=True)
+
+
+def test_spec_round_trips_and_keeps_policy_in_step_with_the_env():
+    spec = tiny_spec()
+    assert TrainSpec.from_dict(spec.to_dict()) == spec
+    assert (spec.policy.view, spec.policy.comm_bits) == (5, 2)
+    with pytest.raises(ValueError, match="read off the env"):
+        TrainSpec.build(NavConfig(), {"comm_bits": 3})
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("workers", 0),
+        ("t_max", -1),
+        ("gamma", 1.5),
+        ("lr", 0.0),
+        ("lr_schedule", "cosine"),
+        ("entropy_coef_end", -0.1),
+    ],  # fmt: skip
+)
+def test_hyperparameters_are_checked(field, value):
+    with pytest.raises(ValueError, match=field):
+        A3CConfig(**{field: value})
+
+
+def test_schedules_follow_the_nearer_end_of_the_budget():
+    from learners.training.config import entropy_weight, learning_rate, training_progress
+
+    cfg = A3CConfig(total_steps=1000, minutes=10.0, lr=1e-3, lr_schedule="linear",
+                    entropy_coef=0.06, entropy_coef_end=0.0)  # fmt: skip
+    assert training_progress(cfg, 250, 60.0) == 0.25  # steps ahead of the clock
+    assert training_progress(cfg, 100, 300.0) == 0.5  # the clock ahead of the steps
+    assert training_progress(cfg, 2000, 0.0) == 1.0
+    assert learning_rate(cfg, 0.0) == 1e-3 and learning_rate(cfg, 1.0) == 0.0
+    assert abs(learning_rate(cfg, 0.25) - 7.5e-4) < 1e-12
+    assert abs(entropy_weight(cfg, 0.5) - 0.03) < 1e-12 and entropy_weight(cfg, 1.0) == 0.0
+    constant = A3CConfig(lr=1e-3, entropy_coef=0.02)
+    assert learning_rate(constant, 0.9) == 1e-3 and entropy_weight(constant, 0.9) == 0.02
+
+
+def test_the_entropy_schedule_reaches_the_loss():
+    """rollout_loss weighs the move entropy by the schedule at the worker's progress."""
+    import torch
+
+    from learners.training.worker import collect, rollout_loss, start_worker
+
+    spec = TrainSpec.build(
+        NavConfig(size=7, max_steps=20),
+        {"abstractor": "none", "encoder_layers": 1, "hidden": 8, "core_size": 8, "head_hidden": 8},
+        {
+            "envs_per_worker": 2,
+            "t_max": 4,
+            "entropy_coef": 0.5,
+            "entropy_coef_end": 0.0,
+            "advantage_norm": "none",
+        },
+    )
+    env, local, state = start_worker(spec, 0)
+    with torch.no_grad():
+        rollout = collect(local, env, state, 4)
+        state.progress = 0.0
+        start, info = rollout_loss(local, rollout, state, spec)
+        state.progress = 1.0
+        end, _ = rollout_loss(local, rollout, state, spec)
+    entropies = sum(info[f"agent{i}_entropy"] for i in range(2))
+    assert abs(float(end - start) - 0.5 * entropies) < 1e-4

@@ -1,0 +1,32 @@
+"""A CI-sized A3C run with two robots learns: it ends clearly better than untrained.
+
+Small enough for CI (about 40 s on one core) and sharp enough to fail when learning
+breaks: a sign error in the advantages, a loss that does not reach the network, a
+broken team reward or bootstrap each leave the team at its untrained level.
+"""
+
+import torch
+
+from learners.evaluation.batch import evaluate_batch
+from learners.networks.policy import make_policies
+from learners.training.a3c import train
+from learners.training.config import TrainSpec
+from mjnav.world.config import NavConfig
+
+
+def test_two_robots_learn_to_reach_the_goal(tmp_path):
+    # 7×7 open maze, two robots, 20 steps: the goal is nearly always in the 7×7 view,
+    # so a reactive team can learn to walk to it; random moves arrive together rarely.
+    env = NavConfig(size=7, density=0.0, n_agents=2, max_steps=20)
+    spec = TrainSpec.build(
+        env,
+        {"abstractor": "none", "encoder_layers": 1, "hidden": 8, "num_bases": 2,
+         "core": "none", "core_size": 32, "head_hidden": 32},
+        {"workers": 1, "envs_per_worker": 32, "t_max": 8, "total_steps": 160_000,
+         "eval_every": 160_000, "eval_episodes": 300, "lr": 3e-3, "seed": 0},
+    )  # fmt: skip
+    row = train(spec, tmp_path, quiet=True)
+    torch.manual_seed(spec.a3c.seed)  # the untrained weights, as training started from them
+    before = evaluate_batch(make_policies(spec.policy), env, 300, seed=spec.a3c.eval_seed)
+    assert row["team_success"] > before["team_success"].mean + 0.15, (row, before)
+    assert row["spl"] > before["spl"].mean + 0.1

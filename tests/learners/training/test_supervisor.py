@@ -1,0 +1,58 @@
+"""The trainers' shared supervisor: worker seeds, restart counting, the run loop's budget."""
+
+import pytest
+
+from learners.training.config import TrainSpec
+from learners.training.supervisor import (
+    RunLoop,
+    TrainingError,
+    build,
+    count_restart,
+    worker_seed,
+)
+from mjnav.world.config import NavConfig
+
+ENV = NavConfig(size=(7, 7), view=3, max_steps=8)
+
+
+def spec(**a3c) -> TrainSpec:
+    policy = {"encoder": "flat", "abstractor": "none", "hidden": 8, "core": "none"}
+    return TrainSpec.build(ENV, policy, {"workers": 1, "max_restarts": 2, **a3c})
+
+
+def test_worker_seeds_differ_per_rank_and_after_every_restart_and_resume(tmp_path):
+    state = build(spec(seed=3), tmp_path)
+    first = [worker_seed(state, r) for r in range(3)]
+    assert len(set(first)) == 3 and first == [worker_seed(state, r) for r in range(3)]
+    state.counters.restarts += 1
+    assert worker_seed(state, 0) not in first
+    state.counters.generation += 1
+    assert len({worker_seed(state, 0), *first}) == 4
+
+
+def test_restarts_are_counted_until_max_restarts_then_training_stops(tmp_path, capsys):
+    state = build(spec(), tmp_path)
+    count_restart(state, 1, "died (exit code 1)", "restarting it")
+    count_restart(state, 0, "failed: its rollout raised", "resubmitting its task", "detail")
+    assert state.counters.restarts == 2
+    assert "worker 1 died (exit code 1); restarting it (1/2)" in capsys.readouterr().out  # tqdm.write: stdout
+    with pytest.raises(TrainingError, match=r"worker 1 died \(hung\), after 2 restart\(s\) of "
+                       r"max_restarts=2; training stopped\nthe traceback"):  # fmt: skip
+        count_restart(state, 1, "died (hung)", "restarting it", "the traceback")
+
+
+def test_run_loop_counts_evaluates_when_due_and_finishes_with_a_checkpoint(tmp_path):
+    state = build(spec(eval_every=100, eval_episodes=2, total_steps=300), tmp_path)
+    loop = RunLoop(state, None, quiet=True, desc="test")
+    seen = []
+    episode = {"reward": 1.0, "team_success": 1.0, "timeout": 0.0, "spl": 1.0,
+               "episode_length": 3.0}  # fmt: skip
+    loop.record(60, [episode], {"total": 0.0}, counted=lambda: seen.append(state.counters.step))
+    assert (tmp_path / "metrics.csv").exists() is False  # not due yet
+    loop.record(60, [], {"total": 0.0}, updates=2)
+    assert state.counters.step == 120 and state.counters.updates == 3
+    assert state.counters.episodes == 1 and seen == [60]
+    assert len((tmp_path / "metrics.csv").read_text().splitlines()) == 2  # header + 1 row
+    row = loop.finish()
+    assert row["step"] == 120 and (tmp_path / "checkpoint.pt").exists()
+    assert not loop.out_of_time()

@@ -1,0 +1,36 @@
+"""Config coercion: unions, variadic tuples, TOML-style lists, and the errors."""
+
+from dataclasses import dataclass
+
+import pytest
+
+from mjnav.world.config import ConfigError, NavConfig, as_dict, from_dict
+
+
+@dataclass(frozen=True)
+class Example:
+    names: str | tuple[str, ...] = "all"
+    pair: tuple[float, float] = (0.0, 1.0)
+    maybe: int | None = None
+
+
+def test_unions_try_each_member():
+    assert from_dict(Example, {"names": "local8"}).names == "local8"
+    assert from_dict(Example, {"names": ["a", "b"]}).names == ("a", "b")
+    assert from_dict(Example, {"pair": [1, 2.5]}).pair == (1.0, 2.5)
+    assert from_dict(Example, {"maybe": None}).maybe is None
+    with pytest.raises(
+        ConfigError, match="names=3 has the wrong type: expected a string or a list"
+    ):
+        from_dict(Example, {"names": 3})
+    with pytest.raises(ConfigError, match="pair=.* expected 2 values"):
+        from_dict(Example, {"pair": [1.0]})
+
+
+def test_round_trip_through_a_plain_dict():
+    cfg = NavConfig(size=(9, 11), comm_bits=6, layout=None)
+    assert NavConfig.from_dict(as_dict(cfg)) == cfg
+
+
+def test_an_int_size_means_a_square_maze():
+    assert NavConfig(size=7).size == (7, 7)
