@@ -27,7 +27,7 @@ from __future__ import annotations
 import os
 import time
 import warnings
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -37,6 +37,7 @@ import torch
 from torch import nn
 
 from learners.training.config import TrainSpec, learning_rate, training_progress
+from learners.training.shared_adam import learner_adam
 from learners.training.supervisor import (
     RunLoop,
     RunState,
@@ -96,29 +97,6 @@ def require_ray() -> Any:
     except ImportError:
         raise UserError(INSTALL_HINT) from None
     return ray
-
-
-def learner_adam(
-    params: Iterable[nn.Parameter],
-    lr: float = 1e-4,
-    betas: tuple[float, float] = (0.9, 0.999),
-    eps: float = 1e-8,
-) -> torch.optim.Adam:
-    """A plain Adam whose state_dict has ``SharedAdam``'s format, even before a step.
-
-    ``foreach=False`` as in ``SharedAdam`` (the saved param_groups then agree), and the
-    state created eagerly the same way: a local run resuming a Ray checkpoint written
-    before the first update must still find a state to share with its workers.
-    """
-    optimizer = torch.optim.Adam(params, lr=lr, betas=betas, eps=eps, foreach=False)
-    for group in optimizer.param_groups:
-        for p in group["params"]:
-            optimizer.state[p] = {
-                "step": torch.zeros(()),
-                "exp_avg": torch.zeros_like(p, memory_format=torch.preserve_format),
-                "exp_avg_sq": torch.zeros_like(p, memory_format=torch.preserve_format),
-            }
-    return optimizer
 
 
 def gpu_render_env(gpu_ids: list[Any], environ: dict[str, str]) -> dict[str, str]:

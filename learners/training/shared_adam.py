@@ -1,8 +1,12 @@
-"""Adam whose moment estimates live in shared memory, for asynchronous A3C workers.
+"""Adam with its state created eagerly: shared by the local trainer's workers, plain for
+the Ray learner, with one state_dict format.
 
-Every worker steps the same optimizer on the same shared parameters (Hogwild-style,
-as in Mnih et al. 2016): the state is created eagerly and moved to shared memory
-before the workers start, so their updates accumulate into one set of moments.
+Every local worker steps the same optimizer on the same shared parameters
+(Hogwild-style, as in Mnih et al. 2016): the state is created eagerly and moved to
+shared memory before the workers start, so their updates accumulate into one set of
+moments. The Ray learner applies every gradient itself and needs no shared memory,
+but creates its state the same way (``learner_adam``): a local run resuming a Ray
+checkpoint written before the first update must still find a state to share.
 """
 
 from __future__ import annotations
@@ -11,6 +15,30 @@ from collections.abc import Iterable
 
 import torch
 from torch import nn
+
+
+def create_state(optimizer: torch.optim.Adam) -> None:
+    """Adam's per-parameter state (step, moments) as zeros, before the first step."""
+    for group in optimizer.param_groups:
+        for p in group["params"]:
+            optimizer.state[p] = {
+                "step": torch.zeros(()),
+                "exp_avg": torch.zeros_like(p, memory_format=torch.preserve_format),
+                "exp_avg_sq": torch.zeros_like(p, memory_format=torch.preserve_format),
+            }
+
+
+def learner_adam(
+    params: Iterable[nn.Parameter],
+    lr: float = 1e-4,
+    betas: tuple[float, float] = (0.9, 0.999),
+    eps: float = 1e-8,
+) -> torch.optim.Adam:
+    """A plain Adam whose state_dict has ``SharedAdam``'s format, even before a step
+    (``foreach=False`` as in ``SharedAdam``, so the saved param_groups agree)."""
+    optimizer = torch.optim.Adam(params, lr=lr, betas=betas, eps=eps, foreach=False)
+    create_state(optimizer)
+    return optimizer
 
 
 class SharedAdam(torch.optim.Adam):
@@ -26,12 +54,7 @@ class SharedAdam(torch.optim.Adam):
         # foreach=False: the single-tensor path updates each state tensor in place,
         # which is what keeps them shared.
         super().__init__(params, lr=lr, betas=betas, eps=eps, foreach=False)
-        for group in self.param_groups:
-            for p in group["params"]:
-                state = self.state[p]
-                state["step"] = torch.zeros(())
-                state["exp_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
-                state["exp_avg_sq"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+        create_state(self)
         self.share_memory()
 
     def share_memory(self) -> None:

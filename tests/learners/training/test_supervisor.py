@@ -35,7 +35,9 @@ def test_restarts_are_counted_until_max_restarts_then_training_stops(tmp_path, c
     count_restart(state, 1, "died (exit code 1)", "restarting it")
     count_restart(state, 0, "failed: its rollout raised", "resubmitting its task", "detail")
     assert state.counters.restarts == 2
-    assert "worker 1 died (exit code 1); restarting it (1/2)" in capsys.readouterr().out  # tqdm.write: stdout
+    assert (
+        "worker 1 died (exit code 1); restarting it (1/2)" in capsys.readouterr().out
+    )  # tqdm.write: stdout
     with pytest.raises(TrainingError, match=r"worker 1 died \(hung\), after 2 restart\(s\) of "
                        r"max_restarts=2; training stopped\nthe traceback"):  # fmt: skip
         count_restart(state, 1, "died (hung)", "restarting it", "the traceback")
