@@ -36,7 +36,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMANDS:
         module = importlib.import_module(f"mjnav.cli.{name}")
-        cmd = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
+        # argparse %-formats help strings (not descriptions): "95% CI" must reach it as "95%% CI"
+        cmd = sub.add_parser(module.NAME, help=module.HELP.replace("%", "%%"),
+                             description=module.HELP)  # fmt: skip
         module.add_arguments(cmd)
         cmd.set_defaults(_run=module.run)
     return parser
