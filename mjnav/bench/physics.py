@@ -3,16 +3,22 @@
 Both robots move every step (each picks a move into a free cell), both egocentric
 cameras are rendered and segmented. The bare loop then replays the same number of
 ``mj_step`` calls (same ``nstep`` per call) and renders on the same scene with no env
-code around them, so the ratio is the env's overhead. One core (the process pins
-itself to CPU 0), EGL unless MUJOCO_GL says otherwise. Prints figures; asserts nothing.
+code around them, so the ratio is the env's overhead. Memory Maze 9×9 (one 64×64
+egocentric camera, random actions) runs in the same process beside it. One core (the
+process pins itself to its first CPU), EGL unless MUJOCO_GL says otherwise. All of it
+twice: on the quiet machine, then beside a CPU-bound process pinned to the other core.
+Prints figures; asserts nothing.
 
-    mjnav bench physics [--steps 1000] [--size 15]
+    mjnav bench physics [--steps 1000] [--size 15] [--no-load]
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -35,7 +41,8 @@ def free_moves(env: mjnav.CoopNavEnv, rng: np.random.Generator) -> dict[str, int
 
 
 def run_env(steps: int, size: int, seed: int) -> dict[str, float]:
-    """Time ``steps`` decision steps; episode resets (a model rebuild) are not timed."""
+    """Time ``steps`` calls of ``env.step``; choosing the moves and the episode resets (a
+    model rebuild) are not timed."""
     env = mjnav.parallel_env("mujoco", size=size, density=0.15, max_steps=10**9)
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)
@@ -45,11 +52,12 @@ def run_env(steps: int, size: int, seed: int) -> dict[str, float]:
     while totals["steps"] < steps:
         world, cameras = env.backend.world, env.backend.cameras
         physics0, renders0, sim0 = world.n_physics_steps, cameras.n_renders, world.time
-        start = time.perf_counter()
         while env.agents and totals["steps"] < steps:
-            env.step(free_moves(env, rng))
+            actions = free_moves(env, rng)  # the driver's choice is not the env's time
+            start = time.perf_counter()
+            env.step(actions)
+            totals["elapsed"] += time.perf_counter() - start
             totals["steps"] += 1
-        totals["elapsed"] += time.perf_counter() - start
         totals["sim"] += world.time - sim0
         totals["physics_steps"] += world.n_physics_steps - physics0
         totals["renders"] += cameras.n_renders - renders0
@@ -67,7 +75,7 @@ def run_bare(env: mjnav.CoopNavEnv, physics_steps: int, renders: int) -> float:
     world, cameras = backend.world, backend.cameras
     model, data = world.model, world.data
     nstep = backend.config.control_every
-    renderer = cameras._renderer(cameras.ego_size, cameras.ego_size)
+    renderer = cameras._renderer(cameras.ego_size, cameras.ego_size, coarse=True)
     calls = physics_steps // nstep
     per_call = renders / max(calls, 1)
     start = time.perf_counter()
@@ -113,6 +121,47 @@ def run_memory_maze(seconds: float, seed: int) -> float | None:
     return steps / (time.perf_counter() - start)
 
 
+def busy_core(cpu: int | None) -> subprocess.Popen:
+    """A CPU-bound process on ``cpu`` (another core), to measure under load."""
+    code = (
+        "import os, sys\n"
+        + (f"os.sched_setaffinity(0, {{{cpu}}})\n" if cpu is not None else "")
+        + "while True: pass\n"
+    )
+    return subprocess.Popen([sys.executable, "-c", code])
+
+
+def measure(args: argparse.Namespace) -> dict[str, float]:
+    t = run_env(args.steps, args.size, args.seed)
+    env = t["env"]
+    bare = run_bare(env, t["physics_steps"], t["renders"])
+    figures = {
+        "steps": t["steps"], "rate": t["steps"] / t["elapsed"],
+        "physics_per_step": t["physics_steps"] / t["steps"], "renders_per_step": t["renders"] / t["steps"],
+        "sim_per_wall": t["sim"] / t["elapsed"], "bare_rate": t["steps"] / bare,
+        "overhead": t["elapsed"] / bare, "timestep": env.backend.world.model.opt.timestep,
+    }  # fmt: skip
+    env.close()
+    maze = run_memory_maze(args.maze_seconds, args.seed)
+    figures["maze"] = float("nan") if maze is None else maze
+    return figures
+
+
+def report(title: str, f: dict[str, float]) -> None:
+    print(title)
+    print(f"  decision steps/s      {f['rate']:8.1f}   ({f['steps']:.0f} steps)")
+    print(f"  mj_step per decision  {f['physics_per_step']:8.1f} (timestep {f['timestep']} s)")
+    print(f"  renders per decision  {f['renders_per_step']:8.1f}")
+    print(f"  sim s per wall s      {f['sim_per_wall']:8.1f}")
+    print(f"  bare loop steps/s     {f['bare_rate']:8.1f} (same mj_step calls and renders)")
+    print(f"  env overhead          {f['overhead']:8.2f}× the bare loop")
+    if math.isnan(f["maze"]):
+        print("  Memory Maze 9×9       not installed (pip install --no-deps memory-maze)")
+    else:
+        print(f"  Memory Maze 9×9       {f['maze']:8.1f} steps/s (random actions, same process)")
+        print(f"  mjnav / Memory Maze   {f['rate'] / f['maze']:8.1f}×")
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         prog="mjnav bench physics", description=__doc__.splitlines()[0]
@@ -120,28 +169,26 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--size", type=int, default=15)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--maze-seconds", type=float, default=10.0,
+                        help="seconds of Memory Maze per measurement (default: 10)")  # fmt: skip
+    parser.add_argument("--no-load", action="store_true",
+                        help="skip the second measurement beside a CPU-bound process")  # fmt: skip
     args = parser.parse_args(argv)
-    if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-    t = run_env(args.steps, args.size, args.seed)
-    env = t["env"]
-    steps, elapsed = t["steps"], t["elapsed"]
-    bare = run_bare(env, t["physics_steps"], t["renders"])
-    timestep = env.backend.world.model.opt.timestep
-    env.close()
+    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    if cpus:
+        os.sched_setaffinity(0, {cpus[0]})
     print(f"MUJOCO_GL={os.environ['MUJOCO_GL']}, {args.size}×{args.size}, 2 robots, one core")
-    print(f"  decision steps        {steps}")
-    print(f"  decision steps/s      {steps / elapsed:8.1f}")
-    print(f"  mj_step per decision  {t['physics_steps'] / steps:8.1f} (timestep {timestep} s)")
-    print(f"  renders per decision  {t['renders'] / steps:8.1f}")
-    print(f"  sim s per wall s      {t['sim'] / elapsed:8.1f}")
-    print(f"  bare loop steps/s     {steps / bare:8.1f} (same mj_step calls and renders)")
-    print(f"  env overhead          {elapsed / bare:8.2f}× the bare loop")
-    maze = run_memory_maze(10.0, args.seed)
-    if maze is None:
-        print("  Memory Maze 9×9       not installed (pip install --no-deps memory-maze)")
-    else:
-        print(f"  Memory Maze 9×9       {maze:8.1f} steps/s (random actions, same process)")
+    report("quiet machine", measure(args))
+    if args.no_load:
+        return
+    other = cpus[1] if len(cpus) > 1 else None
+    load = busy_core(other)
+    try:
+        where = f"CPU {other}" if other is not None else "any CPU"
+        report(f"beside a CPU-bound process on {where}", measure(args))
+    finally:
+        load.kill()
+        load.wait()
 
 
 if __name__ == "__main__":

@@ -200,11 +200,14 @@ class MujocoBackend:
                         self._controllers[i].stop()
                 break
             world.set_wheels(commands)
-            fault = world.step(self.config.control_every)
-            if fault is not None:
-                return outcomes, fault
+            world.step(self.config.control_every)
             if self.frame_callback is not None:
                 self.frame_callback(self)
+        # Checked once per decision step, not per physics call: a diverged state has been
+        # reset by MuJoCo, so the drive ends by its time budget and reports it here.
+        fault = world.check_fault()
+        if fault is not None:
+            return outcomes, fault
         world.set_wheels([(0.0, 0.0)] * world.n_robots)
         for i in range(world.n_robots):
             if active[i] and not outcomes[i]:

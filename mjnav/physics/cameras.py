@@ -20,6 +20,13 @@ _OFF_FLAGS = (
     mujoco.mjtRndFlag.mjRND_REFLECTION,
     mujoco.mjtRndFlag.mjRND_SKYBOX,
 )
+#: Tessellation of the egocentric cameras' renderers: (numquads, numslices, numstacks).
+#: MuJoCo's default (4, 28, 16) draws each box face as 4×4 quads and each cylinder with
+#: 28 slices; software rendering pays per vertex, and a flat face under the headlight
+#: looks the same as one quad. Measured (56×56, 40 geoms, llvmpipe): 0.16 ms a frame
+#: against 0.7–1.2 ms, with the same pixels (tests/physics/test_perception.py).
+#: The overview and first-person renderers keep the model's own settings.
+EGO_TESSELLATION = (1, 8, 4)
 
 
 class Cameras:
@@ -32,24 +39,32 @@ class Cameras:
         self._pid = os.getpid()
         self.n_renders = 0
 
-    def _renderer(self, height: int, width: int) -> mujoco.Renderer:
+    def _renderer(self, height: int, width: int, coarse: bool = False) -> mujoco.Renderer:
         if self._pid != os.getpid():
             # Inherited across a fork: those contexts are the parent's; never touch them.
             for renderer in self._renderers.values():
                 _disown(renderer)
             self._renderers = {}
             self._pid = os.getpid()
-        key = (height, width)
+        key = (height, width, coarse)
         renderer = self._renderers.get(key)
         if renderer is None:
-            renderer = mujoco.Renderer(self.world.model, height, width)
+            # The GL context takes the tessellation from the model when it is made.
+            quality = self.world.model.vis.quality
+            saved = (quality.numquads, quality.numslices, quality.numstacks)
+            if coarse:
+                quality.numquads, quality.numslices, quality.numstacks = EGO_TESSELLATION
+            try:
+                renderer = mujoco.Renderer(self.world.model, height, width)
+            finally:
+                quality.numquads, quality.numslices, quality.numstacks = saved
             for flag in _OFF_FLAGS:
                 renderer.scene.flags[flag] = 0
             self._renderers[key] = renderer
         return renderer
 
-    def _render(self, camera: int, height: int, width: int) -> np.ndarray:
-        renderer = self._renderer(height, width)
+    def _render(self, camera: int, height: int, width: int, coarse: bool = False) -> np.ndarray:
+        renderer = self._renderer(height, width, coarse)
         renderer.update_scene(self.world.data, camera=camera)
         self.n_renders += 1
         return renderer.render()
@@ -57,7 +72,7 @@ class Cameras:
     def ego(self, robot: int) -> np.ndarray:
         """Robot ``robot``'s top-down view, uint8 (ego_size, ego_size, 3), north up."""
         s = self.ego_size
-        return self._render(self.world.ego_cameras[robot], s, s)
+        return self._render(self.world.ego_cameras[robot], s, s, coarse=True)
 
     def fpv(self, robot: int, height: int = 120, width: int = 160) -> np.ndarray:
         """Robot ``robot``'s forward-looking first-person view."""

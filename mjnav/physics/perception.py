@@ -5,7 +5,7 @@ The egocentric camera looks straight down with north up and spans exactly
 labelled by colour in HSV, which separates the scene's paints regardless of how
 brightly each surface is lit: unsaturated bright = floor, unsaturated dark = wall
 (tops and sides), saturated green = goal pad, any other saturated hue = a robot.
-Each tile then votes over a window inside it, so a robot off its cell centre by up to
+Each tile then votes over a window inside it (one compiled pass over the pixels), so a robot off its cell centre by up to
 a tenth of a cell (a sub-pixel shift of every tile at 8 px per tile) and the parallax
 of the wall tops do not change the answer. Precedence follows ``mjnav.world.tiles``: SELF
 (centre) over GOAL over AGENT over the static map.
@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+from numba import njit
 
 from mjnav.world.tiles import Tile
 
@@ -30,6 +31,13 @@ GOAL_FRACTION = 0.15
 AGENT_FRACTION = 0.15
 #: Fraction of a tile's inner window that makes it WALL.
 WALL_FRACTION = 0.5
+# The classes as plain ints, for the compiled kernel.
+TILE_FLOOR, TILE_WALL, TILE_GOAL, TILE_AGENT = (
+    int(Tile.FLOOR),
+    int(Tile.WALL),
+    int(Tile.GOAL),
+    int(Tile.AGENT),
+)
 
 
 def label_pixels(image: np.ndarray) -> np.ndarray:
@@ -62,18 +70,44 @@ def segment_tiles(image: np.ndarray, view: int) -> np.ndarray:
     ppt = max(4, round(min(h, w) / view))
     if h != w or h != ppt * view:
         image = cv2.resize(image, (ppt * view, ppt * view), interpolation=cv2.INTER_AREA)
-    labels = label_pixels(image).reshape(view, ppt, view, ppt)
+    hsv = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2HSV)
     outer = max(1, ppt // 8)
     inner = ppt // 4
-    ring = labels[:, outer : ppt - outer, :, outer : ppt - outer]
-    core = labels[:, inner : ppt - inner, :, inner : ppt - inner]
     n_ring = (ppt - 2 * outer) ** 2
     n_core = (ppt - 2 * inner) ** 2
-    goal = (ring == Tile.GOAL).sum(axis=(1, 3)) >= GOAL_FRACTION * n_ring
-    agent = (ring == Tile.AGENT).sum(axis=(1, 3)) >= AGENT_FRACTION * n_ring
-    wall = (core == Tile.WALL).sum(axis=(1, 3)) >= WALL_FRACTION * n_core
-    tiles = np.where(wall, np.int8(Tile.WALL), np.int8(Tile.FLOOR))
-    tiles[agent] = Tile.AGENT
-    tiles[goal] = Tile.GOAL
+    tiles = np.empty((view, view), np.int8)
+    _vote(hsv, view, ppt, outer, inner, GOAL_FRACTION * n_ring, AGENT_FRACTION * n_ring,
+          WALL_FRACTION * n_core, tiles)  # fmt: skip
     tiles[view // 2, view // 2] = Tile.SELF
     return tiles
+
+
+@njit(cache=True, nogil=True)
+def _vote(
+    hsv: np.ndarray, view: int, ppt: int, outer: int, inner: int,
+    goal_need: float, agent_need: float, wall_need: float, tiles: np.ndarray,
+) -> None:  # fmt: skip
+    """Each tile's class from its pixels' votes, one pass (``label_pixels``'s classes):
+    GOAL or AGENT paint over the outer window, WALL over the inner one, else FLOOR."""
+    for ti in range(view):
+        for tj in range(view):
+            goal = agent = wall = 0
+            for y in range(outer, ppt - outer):
+                in_core_row = inner <= y < ppt - inner
+                for x in range(outer, ppt - outer):
+                    hue = hsv[ti * ppt + y, tj * ppt + x, 0]
+                    sat = hsv[ti * ppt + y, tj * ppt + x, 1]
+                    val = hsv[ti * ppt + y, tj * ppt + x, 2]
+                    if sat >= MIN_PAINT_SATURATION and val >= MIN_PAINT_VALUE:
+                        if GOAL_HUE[0] <= hue <= GOAL_HUE[1]:
+                            goal += 1
+                        else:
+                            agent += 1
+                    elif in_core_row and inner <= x < ppt - inner and val < MAX_WALL_VALUE:
+                        wall += 1
+            tile = TILE_WALL if wall >= wall_need else TILE_FLOOR
+            if agent >= agent_need:
+                tile = TILE_AGENT
+            if goal >= goal_need:
+                tile = TILE_GOAL
+            tiles[ti, tj] = tile

@@ -128,11 +128,10 @@ class World:
         hits = self.robot_of_geom[self.data.contact.geom[:ncon]]
         return set(hits[hits >= 0].tolist())
 
-    def step(self, n: int) -> str | None:
-        """Advance ``n`` physics steps; a description of the fault if the physics diverged."""
+    def step(self, n: int) -> None:
+        """Advance ``n`` physics steps (``check_fault`` says whether they diverged)."""
         mujoco.mj_step(self.model, self.data, n)
         self.n_physics_steps += n
-        return self.check_fault()
 
     def check_fault(self) -> str | None:
         """The first divergence since the last check, from MuJoCo's warning counters."""

@@ -155,6 +155,25 @@ def test_physics_fault_truncates_the_episode_for_all():
     env.close()
 
 
+def test_a_fault_in_the_middle_of_a_move_is_reported_at_its_end():
+    env = mjnav.parallel_env("mujoco", layout=OPEN.to_text(), n_agents=1, size=7)
+    env.reset(seed=0)
+    ticks = []
+
+    def diverge(backend):
+        ticks.append(backend.world.time)
+        if len(ticks) == 5:
+            backend.world.data.qvel[:] = np.nan
+
+    env.backend.frame_callback = diverge
+    start = env.positions
+    _, _, _, trunc, info = env.step({"robot_0": 3})
+    assert len(ticks) > 5 and trunc["robot_0"]
+    assert "physics diverged" in info["robot_0"]["physics_error"]
+    assert env.positions == start  # the move did not happen
+    env.close()
+
+
 def test_info_holds_pose_outcome_time_and_true_tiles():
     env = mjnav.parallel_env("mujoco", size=9, return_image=True)
     obs, _ = env.reset(seed=1)

@@ -62,3 +62,40 @@ def test_segment_tiles_on_a_synthetic_image():
 def test_segment_tiles_rejects_bad_images():
     with pytest.raises(ValueError, match="uint8"):
         segment_tiles(np.zeros((56, 56), np.uint8), 7)
+
+
+def votes_from_labels(image: np.ndarray, view: int) -> np.ndarray:
+    """The vote of ``segment_tiles`` written with numpy over ``label_pixels``'s classes."""
+    from mjnav.physics import perception as P
+
+    ppt = image.shape[0] // view
+    labels = P.label_pixels(image).reshape(view, ppt, view, ppt)
+    outer, inner = max(1, ppt // 8), ppt // 4
+    ring = labels[:, outer : ppt - outer, :, outer : ppt - outer]
+    core = labels[:, inner : ppt - inner, :, inner : ppt - inner]
+    n_ring, n_core = (ppt - 2 * outer) ** 2, (ppt - 2 * inner) ** 2
+    goal = (ring == Tile.GOAL).sum(axis=(1, 3)) >= P.GOAL_FRACTION * n_ring
+    agent = (ring == Tile.AGENT).sum(axis=(1, 3)) >= P.AGENT_FRACTION * n_ring
+    wall = (core == Tile.WALL).sum(axis=(1, 3)) >= P.WALL_FRACTION * n_core
+    tiles = np.where(wall, np.int8(Tile.WALL), np.int8(Tile.FLOOR))
+    tiles[agent] = Tile.AGENT
+    tiles[goal] = Tile.GOAL
+    tiles[view // 2, view // 2] = Tile.SELF
+    return tiles
+
+
+@pytest.mark.parametrize(("view", "ppt"), [(7, 8), (5, 12), (9, 4)])
+def test_compiled_vote_equals_the_vote_over_pixel_labels(view, ppt):
+    rng = np.random.default_rng(view * ppt)
+    palette = np.array([(200, 200, 195), (40, 40, 48), (40, 190, 60), (220, 60, 50),
+                        (90, 90, 100), (120, 230, 120), (30, 110, 220)], np.uint8)  # fmt: skip
+    for _ in range(40):
+        # Blocks of paint of random sizes, then per-pixel noise: many tiles near a threshold.
+        blocks = rng.integers(0, len(palette), (view * 4, view * 4))
+        image = palette[
+            np.kron(blocks, np.ones((ppt // 4 + 1,) * 2, int))[: view * ppt, : view * ppt]
+        ]
+        noise = rng.integers(-60, 61, image.shape)
+        image = np.clip(image.astype(int) + noise * (rng.random(image.shape[:2]) < 0.3)[..., None],
+                        0, 255).astype(np.uint8)  # fmt: skip
+        np.testing.assert_array_equal(segment_tiles(image, view), votes_from_labels(image, view))
