@@ -3,7 +3,8 @@
 Both robots move every step (each picks a move into a free cell), both egocentric
 cameras are rendered and segmented. The bare loop then replays the same number of
 ``mj_step`` calls (same ``nstep`` per call) and renders on the same scene with no env
-code around them, so the ratio is the env's overhead. Memory Maze 9×9 (one 64×64
+code around them, so the ratio is the env's overhead; each block of 50 env steps is
+replayed bare right after it, so both see the same machine. Memory Maze 9×9 (one 64×64
 egocentric camera, random actions) runs in the same process beside it. One core (the
 process pins itself to its first CPU), EGL unless MUJOCO_GL says otherwise. All of it
 twice: on the quiet machine, then beside a CPU-bound process pinned to the other core.
@@ -20,6 +21,7 @@ import os
 import subprocess
 import sys
 import time
+from typing import Any
 
 import numpy as np
 
@@ -40,40 +42,59 @@ def free_moves(env: mjnav.CoopNavEnv, rng: np.random.Generator) -> dict[str, int
     return actions
 
 
-def run_env(steps: int, size: int, seed: int) -> dict[str, float]:
-    """Time ``steps`` calls of ``env.step``; choosing the moves and the episode resets (a
-    model rebuild) are not timed."""
+#: Decision steps per block: each block of env steps is followed at once by its bare
+#: replay, so both see the same machine (its speed drifts by tens of % within seconds).
+BLOCK = 50
+
+
+def run_env(steps: int, size: int, seed: int) -> dict[str, Any]:
+    """Time ``steps`` calls of ``env.step`` in blocks, each followed by its bare replay.
+
+    Choosing the moves and the episode resets (a model rebuild) are not timed.
+    """
     env = mjnav.parallel_env("mujoco", size=size, density=0.15, max_steps=10**9)
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     for _ in range(10):  # warm up: renderers, caches
         env.step(free_moves(env, rng))
-    totals = {"elapsed": 0.0, "sim": 0.0, "physics_steps": 0, "renders": 0, "steps": 0}
+    totals: dict[str, Any] = {"elapsed": 0.0, "bare": 0.0, "sim": 0.0, "physics_steps": 0,
+                              "renders": 0, "steps": 0, "ratios": []}  # fmt: skip
     while totals["steps"] < steps:
-        world, cameras = env.backend.world, env.backend.cameras
-        physics0, renders0, sim0 = world.n_physics_steps, cameras.n_renders, world.time
-        while env.agents and totals["steps"] < steps:
-            actions = free_moves(env, rng)  # the driver's choice is not the env's time
-            start = time.perf_counter()
-            env.step(actions)
-            totals["elapsed"] += time.perf_counter() - start
-            totals["steps"] += 1
-        totals["sim"] += world.time - sim0
-        totals["physics_steps"] += world.n_physics_steps - physics0
-        totals["renders"] += cameras.n_renders - renders0
         if not env.agents:
             env.reset()  # every robot reached the goal: a new maze
             env.step(free_moves(env, rng))  # first step builds the renderers: untimed
+        world, cameras = env.backend.world, env.backend.cameras
+        physics0, renders0, sim0 = world.n_physics_steps, cameras.n_renders, world.time
+        elapsed, done = 0.0, 0
+        while env.agents and done < BLOCK and totals["steps"] + done < steps:
+            actions = free_moves(env, rng)  # the driver's choice is not the env's time
+            start = time.perf_counter()
+            env.step(actions)
+            elapsed += time.perf_counter() - start
+            done += 1
+        physics, renders = world.n_physics_steps - physics0, cameras.n_renders - renders0
+        bare = run_bare(env, physics, renders)
+        totals["elapsed"] += elapsed
+        totals["bare"] += bare
+        totals["steps"] += done
+        totals["sim"] += world.time - sim0
+        totals["physics_steps"] += physics
+        totals["renders"] += renders
+        if done == BLOCK:
+            totals["ratios"].append(elapsed / bare)
     totals["env"] = env
     return totals
 
 
 def run_bare(env: mjnav.CoopNavEnv, physics_steps: int, renders: int) -> float:
+    """Seconds of the same ``mj_step`` calls and renders on the env's scene, no env code
+    around them; the physics state is restored afterwards."""
     from mjnav.physics.mj import mujoco
 
     backend = env.backend
     world, cameras = backend.world, backend.cameras
     model, data = world.model, world.data
+    saved = (data.time, data.qpos.copy(), data.qvel.copy(), data.act.copy(), data.ctrl.copy())
     nstep = backend.config.control_every
     renderer = cameras._renderer(cameras.ego_size, cameras.ego_size, coarse=True)
     calls = physics_steps // nstep
@@ -90,7 +111,10 @@ def run_bare(env: mjnav.CoopNavEnv, physics_steps: int, renders: int) -> float:
             renderer.render()
             k += 1
             owed -= 1.0
-    return time.perf_counter() - start
+    elapsed = time.perf_counter() - start
+    data.time, data.qpos[:], data.qvel[:], data.act[:], data.ctrl[:] = saved
+    mujoco.mj_forward(model, data)
+    return elapsed
 
 
 def run_memory_maze(seconds: float, seed: int) -> float | None:
@@ -134,12 +158,14 @@ def busy_core(cpu: int | None) -> subprocess.Popen:
 def measure(args: argparse.Namespace) -> dict[str, float]:
     t = run_env(args.steps, args.size, args.seed)
     env = t["env"]
-    bare = run_bare(env, t["physics_steps"], t["renders"])
+    ratios = t["ratios"] or [t["elapsed"] / t["bare"]]
     figures = {
         "steps": t["steps"], "rate": t["steps"] / t["elapsed"],
         "physics_per_step": t["physics_steps"] / t["steps"], "renders_per_step": t["renders"] / t["steps"],
-        "sim_per_wall": t["sim"] / t["elapsed"], "bare_rate": t["steps"] / bare,
-        "overhead": t["elapsed"] / bare, "timestep": env.backend.world.model.opt.timestep,
+        "sim_per_wall": t["sim"] / t["elapsed"], "bare_rate": t["steps"] / t["bare"],
+        "overhead": t["elapsed"] / t["bare"], "overhead_median": float(np.median(ratios)),
+        "overhead_q": (float(np.quantile(ratios, 0.25)), float(np.quantile(ratios, 0.75))),
+        "blocks": len(ratios), "timestep": env.backend.world.model.opt.timestep,
     }  # fmt: skip
     env.close()
     maze = run_memory_maze(args.maze_seconds, args.seed)
@@ -154,7 +180,10 @@ def report(title: str, f: dict[str, float]) -> None:
     print(f"  renders per decision  {f['renders_per_step']:8.1f}")
     print(f"  sim s per wall s      {f['sim_per_wall']:8.1f}")
     print(f"  bare loop steps/s     {f['bare_rate']:8.1f} (same mj_step calls and renders)")
-    print(f"  env overhead          {f['overhead']:8.2f}× the bare loop")
+    lo, hi = f["overhead_q"]
+    print(f"  env overhead          {f['overhead']:8.2f}× the bare loop (all the time); per "
+          f"{BLOCK}-step block: median {f['overhead_median']:.2f}×, quartiles {lo:.2f}–{hi:.2f} "
+          f"({f['blocks']} blocks)")  # fmt: skip
     if math.isnan(f["maze"]):
         print("  Memory Maze 9×9       not installed (pip install --no-deps memory-maze)")
     else:

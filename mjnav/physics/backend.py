@@ -2,8 +2,9 @@
 
 One decision step: each robot reads the tile ahead from its own camera's segmented
 tiles, the team plans with the grid rules on what it perceives
-(``mjnav.physics.planning``), then the ``WaypointController`` of every driving robot
-steers its wheels until every robot has settled; a robot that touches a wall or a
+(``mjnav.physics.planning``), then the waypoint controller of every driving robot
+steers its wheels until every robot has settled (``mjnav.physics.drive.tick``, one
+compiled call per control tick for all robots); a robot that touches a wall or a
 robot on the way drives back to its own cell centre. The cells reported are where the
 robots physically are. Observations are rendered once everything has settled.
 """
@@ -16,10 +17,12 @@ from typing import Any
 import numpy as np
 
 from mjnav.physics import constants as K
+from mjnav.physics import controller as C
+from mjnav.physics import drive
 from mjnav.physics import planning as P
 from mjnav.physics.cameras import Cameras
 from mjnav.physics.config import PhysicsConfig
-from mjnav.physics.controller import DriveLimits, Pose, WaypointController
+from mjnav.physics.controller import DriveLimits
 from mjnav.physics.frames import cell_center
 from mjnav.physics.perception import segment_tiles
 from mjnav.physics.world import World
@@ -63,7 +66,9 @@ class MujocoBackend:
         self.frame_callback: FrameCallback | None = None
         self.world: World | None = None
         self.cameras: Cameras | None = None
-        self._limits = drive_limits(self.config)
+        self._lim = drive_limits(self.config).as_array()
+        #: A leader has left a cell once its centre is this far from the cell's centre.
+        self._reach = (0.5 + LEADER_CLEARANCE) * self.config.cell_size + K.ROBOT_RADIUS
         self._tiles: list[np.ndarray] | None = None
         self.last_images: list[np.ndarray] | None = None
 
@@ -73,7 +78,9 @@ class MujocoBackend:
         self.world = World(layout, self.config, self.nav.view)
         self.cameras = Cameras(self.world, self.nav.view * self.config.px_per_tile)
         self._padded = static_map(layout, self.nav.view)
-        self._controllers = [WaypointController(self._limits) for _ in layout.starts]
+        w = self.world
+        self._arrays = drive.DriveArrays.allocate(w.qpos_adr, w.qvel_adr, w.left_act,
+                                                  w.right_act, w.origins)  # fmt: skip
         self._tiles = None
         self.last_images = None
         starts = list(layout.starts)
@@ -156,70 +163,52 @@ class MujocoBackend:
         """Run the controllers until all robots settle; (outcomes, fault or None)."""
         world = self._world()
         n_rows, cs = world.layout.shape[0], self.config.cell_size
-        outcomes = list(plan.outcomes)
+        d = self._arrays
+        lim = self._lim
         poses = world.poses()
-        origins = [cell_center(p, n_rows, cs) for p in positions]
-        # A parked robot holds its place on the goal: it is a ghost to the other robots and
-        # would otherwise creep on its two wheels over many steps, and its camera with it.
-        active = [t is not None or arrived[i] for i, t in enumerate(plan.targets)]
-        returning = [False] * world.n_robots
+        d.flags[:] = 0
+        d.commands[:] = 0.0
+        d.index[:, drive.I_LEADER] = [-1 if lead is None else lead for lead in plan.leaders]
         for i, target in enumerate(plan.targets):
+            home = cell_center(positions[i], n_rows, cs)
+            d.frame[i, drive.F_HOME_X], d.frame[i, drive.F_HOME_Y] = home
+            d.flags[i, drive.G_OUTCOME] = plan.outcomes[i]
+            # A parked robot holds its place on the goal: it is a ghost to the other
+            # robots and would otherwise creep on its two wheels over many steps, and its
+            # camera with it.
+            d.flags[i, drive.G_ACTIVE] = target is not None or arrived[i]
+            p = poses[i]
             if target is not None:
-                self._controllers[i].start(poses[i], cell_center(target, n_rows, cs))
+                cx, cy = cell_center(target, n_rows, cs)
+                d.frame[i, drive.F_CELL_X], d.frame[i, drive.F_CELL_Y] = cx, cy
+                C.start(d.states[i], p.x, p.y, p.yaw, cx, cy, lim)
             elif arrived[i]:
-                self._controllers[i].start(poses[i], origins[i])
+                C.start(d.states[i], p.x, p.y, p.yaw, home[0], home[1], lim)
             else:
-                self._controllers[i].stop()
+                C.stop(d.states[i])
         deadline = world.time + self.config.move_time_budget
-        commands = [(0.0, 0.0)] * world.n_robots
+        data, every = world.data, self.config.control_every
+        qpos, qvel, ctrl = data.qpos, data.qvel, data.ctrl
         while True:
-            poses, speeds, yaw_rates = world.state()
-            bumped = world.bumped()
-            for i in range(world.n_robots):
-                if not active[i]:
-                    continue
-                ctrl = self._controllers[i]
-                leader = plan.leaders[i]
-                if not returning[i] and (i in bumped or (leader is not None and returning[leader])):
-                    # Touched something, or the robot ahead will not leave: go back home.
-                    returning[i] = True
-                    outcomes[i] = P.BUMPED_RETURNED if i in bumped else P.BLOCKED
-                    ctrl.start(poses[i], origins[i])
-                may_drive = (
-                    returning[i]
-                    or leader is None
-                    or self._left_cell(poses[leader], plan.targets[i])
-                )
-                commands[i] = ctrl.command(poses[i], speeds[i], yaw_rates[i], may_drive)
-            if all(c.done for c in self._controllers):
+            status = drive.tick(qpos, qvel, ctrl, d.index, d.frame, d.flags, d.states,
+                                d.commands, world.bumped_mask(), lim, data.time, deadline,
+                                self._reach)  # fmt: skip
+            if status != drive.GO_ON:
                 break
-            if world.time >= deadline:
-                for i in range(world.n_robots):
-                    if not self._controllers[i].done:
-                        outcomes[i] = P.TIMEOUT
-                        self._controllers[i].stop()
-                break
-            world.set_wheels(commands)
-            world.step(self.config.control_every)
+            world.step(every)
             if self.frame_callback is not None:
                 self.frame_callback(self)
         # Checked once per decision step, not per physics call: a diverged state has been
         # reset by MuJoCo, so the drive ends by its time budget and reports it here.
+        outcomes = [P.Outcome(int(o)) for o in d.flags[:, drive.G_OUTCOME]]
         fault = world.check_fault()
         if fault is not None:
             return outcomes, fault
         world.set_wheels([(0.0, 0.0)] * world.n_robots)
         for i in range(world.n_robots):
-            if active[i] and not outcomes[i]:
+            if d.flags[i, drive.G_ACTIVE] and not outcomes[i]:
                 outcomes[i] = P.MOVED
         return outcomes, None
-
-    def _left_cell(self, leader: Pose, cell: Cell | None) -> bool:
-        assert cell is not None
-        cs = self.config.cell_size
-        cx, cy = cell_center(cell, self._world().layout.shape[0], cs)
-        reach = 0.5 * cs + K.ROBOT_RADIUS + LEADER_CLEARANCE * cs
-        return max(abs(leader.x - cx), abs(leader.y - cy)) >= reach
 
     def _extra(
         self, cells: list[Cell], outcomes: list[P.Outcome], fault: str | None

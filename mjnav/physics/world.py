@@ -77,6 +77,7 @@ class World:
         self._warnings_seen = 0
         # Each wheel is a sphere on a plane: exactly one contact each, always there.
         self._wheel_contacts = 2 * n
+        self._no_bumps = np.zeros(n, bool)
         mujoco.mj_forward(m, self.data)
 
     @property
@@ -94,17 +95,6 @@ class World:
             for a, (x0, y0) in zip(self.qpos_adr, self.origins, strict=True)
         ]
 
-    def state(self) -> tuple[list[Pose], list[float], list[float]]:
-        """Poses, planar speeds (m/s) and yaw rates (rad/s) of all robots, in one read."""
-        q = self.data.qpos.tolist()
-        v = self.data.qvel.tolist()
-        poses, speeds, yaw_rates = [], [], []
-        for a, d, (x0, y0) in zip(self.qpos_adr, self.qvel_adr, self.origins, strict=True):
-            poses.append(Pose(x0 + q[a], y0 + q[a + 1], wrap_angle(q[a + 3])))
-            speeds.append(math.hypot(v[d], v[d + 1]))
-            yaw_rates.append(v[d + 3])
-        return poses, speeds, yaw_rates
-
     def cells(self) -> list[Cell]:
         h, cs = self.layout.shape[0], self.config.cell_size
         return [cell_of(p.x, p.y, h, cs) for p in self.poses()]
@@ -120,13 +110,15 @@ class World:
         g = self.chassis_geoms[robot]
         self.model.geom_contype[g], self.model.geom_conaffinity[g] = _GHOST if ghost else _SOLID
 
-    def bumped(self) -> set[int]:
-        """Robots whose chassis touches a wall or another robot now."""
+    def bumped_mask(self) -> np.ndarray:
+        """bool (n_robots,): the chassis touches a wall or another robot now (read only)."""
         ncon = self.data.ncon
         if ncon <= self._wheel_contacts:
-            return set()  # only the wheels' floor contacts
+            return self._no_bumps  # only the wheels' floor contacts
         hits = self.robot_of_geom[self.data.contact.geom[:ncon]]
-        return set(hits[hits >= 0].tolist())
+        mask = np.zeros(self.n_robots, bool)
+        mask[hits[hits >= 0]] = True
+        return mask
 
     def step(self, n: int) -> None:
         """Advance ``n`` physics steps (``check_fault`` says whether they diverged)."""
