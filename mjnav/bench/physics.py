@@ -1,10 +1,13 @@
 """Decision steps per second of the MuJoCo backend, beside the bare MuJoCo loop.
 
 Both robots move every step (each picks a move into a free cell), both egocentric
-cameras are rendered and segmented. The bare loop then replays the same number of
-``mj_step`` calls (same ``nstep`` per call) and renders on the same scene with no env
-code around them, so the ratio is the env's overhead; each block of 50 env steps is
-replayed bare right after it, so both see the same machine. Memory Maze 9×9 (one 64×64
+cameras are rendered and segmented. The bare loop then replays the same physics with
+no env code around it: from the same state, the same wheel commands into the same
+``mj_step`` calls (same ``nstep``), the same contact flags and the same renders, so the
+ratio is the env's overhead (a robot that drives costs MuJoCo more than one that stands:
+a replay of still robots would flatter the env's share). Each block of 50 env steps is
+replayed right after it, so both see the same machine; the env's time includes the
+bench's recording of the commands. Memory Maze 9×9 (one 64×64
 egocentric camera, random actions) runs in the same process beside it. One core (the
 process pins itself to its first CPU), EGL unless MUJOCO_GL says otherwise. All of it
 twice: on the quiet machine, then beside a CPU-bound process pinned to the other core.
@@ -47,6 +50,40 @@ def free_moves(env: mjnav.CoopNavEnv, rng: np.random.Generator) -> dict[str, int
 BLOCK = 50
 
 
+class Recording:
+    """What a block of env steps did to the physics, for the bare replay: the state it
+    started from, and per decision step the chassis' contact flags (robots parked on the
+    goal are ghosts) and the wheel commands of every ``mj_step`` call."""
+
+    def __init__(self, env: mjnav.CoopNavEnv):
+        from mjnav.physics.mj import mujoco
+
+        world = env.backend.world
+        self.world, self.mujoco = world, mujoco
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        self.spec = spec
+        self.start = np.empty(mujoco.mj_stateSize(world.model, spec))
+        mujoco.mj_getState(world.model, world.data, self.start, spec)
+        self.decisions: list[tuple[np.ndarray, np.ndarray, list[np.ndarray]]] = []
+        self._ctrls: list[np.ndarray] = []
+        step, data = world.step, world.data
+
+        def recorded(n: int) -> None:  # counted in the env's time: the bench's own cost
+            self._ctrls.append(data.ctrl.copy())
+            step(n)
+
+        world.step = recorded  # type: ignore[method-assign]
+
+    def end_decision(self) -> None:
+        m, chassis = self.world.model, self.world.chassis_geoms
+        flags = (m.geom_contype[chassis].copy(), m.geom_conaffinity[chassis].copy())
+        self.decisions.append((*flags, self._ctrls))
+        self._ctrls = []
+
+    def close(self) -> None:
+        del self.world.step  # the instance attribute; the method is back
+
+
 def run_env(steps: int, size: int, seed: int) -> dict[str, Any]:
     """Time ``steps`` calls of ``env.step`` in blocks, each followed by its bare replay.
 
@@ -65,55 +102,60 @@ def run_env(steps: int, size: int, seed: int) -> dict[str, Any]:
             env.step(free_moves(env, rng))  # first step builds the renderers: untimed
         world, cameras = env.backend.world, env.backend.cameras
         physics0, renders0, sim0 = world.n_physics_steps, cameras.n_renders, world.time
+        recording = Recording(env)
         elapsed, done = 0.0, 0
         while env.agents and done < BLOCK and totals["steps"] + done < steps:
             actions = free_moves(env, rng)  # the driver's choice is not the env's time
             start = time.perf_counter()
             env.step(actions)
             elapsed += time.perf_counter() - start
+            recording.end_decision()
             done += 1
-        physics, renders = world.n_physics_steps - physics0, cameras.n_renders - renders0
-        bare = run_bare(env, physics, renders)
+        recording.close()
+        bare = run_bare(env, recording)
         totals["elapsed"] += elapsed
         totals["bare"] += bare
         totals["steps"] += done
         totals["sim"] += world.time - sim0
-        totals["physics_steps"] += physics
-        totals["renders"] += renders
+        totals["physics_steps"] += world.n_physics_steps - physics0
+        totals["renders"] += cameras.n_renders - renders0
         if done == BLOCK:
             totals["ratios"].append(elapsed / bare)
     totals["env"] = env
     return totals
 
 
-def run_bare(env: mjnav.CoopNavEnv, physics_steps: int, renders: int) -> float:
-    """Seconds of the same ``mj_step`` calls and renders on the env's scene, no env code
-    around them; the physics state is restored afterwards."""
+def run_bare(env: mjnav.CoopNavEnv, recording: Recording) -> float:
+    """Seconds of the block's physics replayed with no env code around it: from the
+    block's first state, the same wheel commands into the same ``mj_step`` calls, the
+    same contact flags, and each robot's camera rendered after each decision step, as the
+    env does. The physics state is put back afterwards."""
     from mjnav.physics.mj import mujoco
 
     backend = env.backend
     world, cameras = backend.world, backend.cameras
     model, data = world.model, world.data
-    saved = (data.time, data.qpos.copy(), data.qvel.copy(), data.act.copy(), data.ctrl.copy())
+    end = np.empty_like(recording.start)
+    mujoco.mj_getState(model, data, end, recording.spec)
+    chassis = world.chassis_geoms
+    flags = (model.geom_contype[chassis].copy(), model.geom_conaffinity[chassis].copy())
+    mujoco.mj_setState(model, data, recording.start, recording.spec)
     nstep = backend.config.control_every
     renderer = cameras._renderer(cameras.ego_size, cameras.ego_size, coarse=True)
-    calls = physics_steps // nstep
-    per_call = renders / max(calls, 1)
-    start = time.perf_counter()
-    owed = 0.0
     cams = world.ego_cameras
-    k = 0
-    for _ in range(calls):
-        mujoco.mj_step(model, data, nstep)
-        owed += per_call
-        while owed >= 1.0:
-            renderer.update_scene(data, camera=cams[k % len(cams)])
+    ctrl = data.ctrl
+    start = time.perf_counter()
+    for contype, conaffinity, ctrls in recording.decisions:
+        model.geom_contype[chassis], model.geom_conaffinity[chassis] = contype, conaffinity
+        for c in ctrls:
+            ctrl[:] = c
+            mujoco.mj_step(model, data, nstep)
+        for cam in cams:
+            renderer.update_scene(data, camera=cam)
             renderer.render()
-            k += 1
-            owed -= 1.0
     elapsed = time.perf_counter() - start
-    data.time, data.qpos[:], data.qvel[:], data.act[:], data.ctrl[:] = saved
-    mujoco.mj_forward(model, data)
+    model.geom_contype[chassis], model.geom_conaffinity[chassis] = flags
+    mujoco.mj_setState(model, data, end, recording.spec)
     return elapsed
 
 

@@ -187,17 +187,21 @@ class MujocoBackend:
             else:
                 C.stop(d.states[i])
         deadline = world.time + self.config.move_time_budget
-        data, every = world.data, self.config.control_every
+        data, every, reach, callback = (
+            world.data,
+            self.config.control_every,
+            self._reach,
+            self.frame_callback,
+        )
+        # Bound once: this loop runs ~35 times a decision step, and it is the env's own time.
         qpos, qvel, ctrl = data.qpos, data.qvel, data.ctrl
-        while True:
-            status = drive.tick(qpos, qvel, ctrl, d.index, d.frame, d.flags, d.states,
-                                d.commands, world.bumped_mask(), lim, data.time, deadline,
-                                self._reach)  # fmt: skip
-            if status != drive.GO_ON:
-                break
-            world.step(every)
-            if self.frame_callback is not None:
-                self.frame_callback(self)
+        index, frame, flags, states, commands = d.index, d.frame, d.flags, d.states, d.commands
+        tick, bumped, step, go_on = drive.tick, world.bumped_mask, world.step, drive.GO_ON
+        while tick(qpos, qvel, ctrl, index, frame, flags, states, commands, bumped(), lim,
+                   data.time, deadline, reach) == go_on:  # fmt: skip
+            step(every)
+            if callback is not None:
+                callback(self)
         # Checked once per decision step, not per physics call: a diverged state has been
         # reset by MuJoCo, so the drive ends by its time budget and reports it here.
         outcomes = [P.Outcome(int(o)) for o in d.flags[:, drive.G_OUTCOME]]

@@ -31,6 +31,13 @@ GOAL_FRACTION = 0.15
 AGENT_FRACTION = 0.15
 #: Fraction of a tile's inner window that makes it WALL.
 WALL_FRACTION = 0.5
+#: OpenCV's fixed-point reciprocal tables of its 8-bit RGB→HSV (hsv_shift 12, hue range
+#: 180), so the compiled labeller reads each pixel exactly as ``cv2.cvtColor`` would
+#: (tests/physics/test_perception.py checks all 2²⁴ colours).
+HSV_SHIFT = 12
+_I = np.arange(1, 256, dtype=np.float64)
+SDIV = np.concatenate([[0], np.rint((255 << HSV_SHIFT) / _I)]).astype(np.int64)
+HDIV = np.concatenate([[0], np.rint((180 << HSV_SHIFT) / (6.0 * _I))]).astype(np.int64)
 # The classes as plain ints, for the compiled kernel.
 TILE_FLOOR, TILE_WALL, TILE_GOAL, TILE_AGENT = (
     int(Tile.FLOOR),
@@ -70,22 +77,57 @@ def segment_tiles(image: np.ndarray, view: int) -> np.ndarray:
     ppt = max(4, round(min(h, w) / view))
     if h != w or h != ppt * view:
         image = cv2.resize(image, (ppt * view, ppt * view), interpolation=cv2.INTER_AREA)
-    hsv = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2HSV)
     outer = max(1, ppt // 8)
     inner = ppt // 4
     n_ring = (ppt - 2 * outer) ** 2
     n_core = (ppt - 2 * inner) ** 2
     tiles = np.empty((view, view), np.int8)
-    _vote(hsv, view, ppt, outer, inner, GOAL_FRACTION * n_ring, AGENT_FRACTION * n_ring,
-          WALL_FRACTION * n_core, tiles)  # fmt: skip
+    _vote(image, view, ppt, outer, inner, GOAL_FRACTION * n_ring, AGENT_FRACTION * n_ring,
+          WALL_FRACTION * n_core, SDIV, HDIV, tiles)  # fmt: skip
     tiles[view // 2, view // 2] = Tile.SELF
     return tiles
 
 
 @njit(cache=True, nogil=True)
+def _label(r: int, g: int, b: int, sdiv: np.ndarray, hdiv: np.ndarray) -> int:
+    """``label_pixels``'s class of one RGB pixel, with OpenCV's integer HSV arithmetic."""
+    v = max(r, g, b)
+    diff = v - min(r, g, b)
+    sat = (diff * sdiv[v] + (1 << (HSV_SHIFT - 1))) >> HSV_SHIFT
+    if sat >= MIN_PAINT_SATURATION and v >= MIN_PAINT_VALUE:
+        if v == r:
+            h = g - b
+        elif v == g:
+            h = b - r + 2 * diff
+        else:
+            h = r - g + 4 * diff
+        h = (h * hdiv[diff] + (1 << (HSV_SHIFT - 1))) >> HSV_SHIFT
+        if h < 0:
+            h += 180
+        if GOAL_HUE[0] <= h <= GOAL_HUE[1]:
+            return TILE_GOAL
+        return TILE_AGENT
+    return TILE_WALL if v < MAX_WALL_VALUE else TILE_FLOOR
+
+
+@njit(cache=True, nogil=True)
+def label_image(image: np.ndarray, sdiv: np.ndarray, hdiv: np.ndarray) -> np.ndarray:
+    """``_label`` of every pixel of an RGB uint8 image (uint8 (H, W))."""
+    out = np.empty(image.shape[:2], np.uint8)
+    for y in range(image.shape[0]):
+        for x in range(image.shape[1]):
+            # int64, not int(): numba's int() of a uint8 is unsigned, and unsigned × signed
+            # 64-bit arithmetic goes to float.
+            out[y, x] = _label(np.int64(image[y, x, 0]), np.int64(image[y, x, 1]),
+                               np.int64(image[y, x, 2]), sdiv, hdiv)  # fmt: skip
+    return out
+
+
+@njit(cache=True, nogil=True)
 def _vote(
-    hsv: np.ndarray, view: int, ppt: int, outer: int, inner: int,
-    goal_need: float, agent_need: float, wall_need: float, tiles: np.ndarray,
+    image: np.ndarray, view: int, ppt: int, outer: int, inner: int,
+    goal_need: float, agent_need: float, wall_need: float, sdiv: np.ndarray,
+    hdiv: np.ndarray, tiles: np.ndarray,
 ) -> None:  # fmt: skip
     """Each tile's class from its pixels' votes, one pass (``label_pixels``'s classes):
     GOAL or AGENT paint over the outer window, WALL over the inner one, else FLOOR."""
@@ -95,15 +137,14 @@ def _vote(
             for y in range(outer, ppt - outer):
                 in_core_row = inner <= y < ppt - inner
                 for x in range(outer, ppt - outer):
-                    hue = hsv[ti * ppt + y, tj * ppt + x, 0]
-                    sat = hsv[ti * ppt + y, tj * ppt + x, 1]
-                    val = hsv[ti * ppt + y, tj * ppt + x, 2]
-                    if sat >= MIN_PAINT_SATURATION and val >= MIN_PAINT_VALUE:
-                        if GOAL_HUE[0] <= hue <= GOAL_HUE[1]:
-                            goal += 1
-                        else:
-                            agent += 1
-                    elif in_core_row and inner <= x < ppt - inner and val < MAX_WALL_VALUE:
+                    py, px = ti * ppt + y, tj * ppt + x
+                    label = _label(np.int64(image[py, px, 0]), np.int64(image[py, px, 1]),
+                                   np.int64(image[py, px, 2]), sdiv, hdiv)  # fmt: skip
+                    if label == TILE_GOAL:
+                        goal += 1
+                    elif label == TILE_AGENT:
+                        agent += 1
+                    elif label == TILE_WALL and in_core_row and inner <= x < ppt - inner:
                         wall += 1
             tile = TILE_WALL if wall >= wall_need else TILE_FLOOR
             if agent >= agent_need:

@@ -99,3 +99,12 @@ def test_compiled_vote_equals_the_vote_over_pixel_labels(view, ppt):
         image = np.clip(image.astype(int) + noise * (rng.random(image.shape[:2]) < 0.3)[..., None],
                         0, 255).astype(np.uint8)  # fmt: skip
         np.testing.assert_array_equal(segment_tiles(image, view), votes_from_labels(image, view))
+
+
+def test_compiled_labels_equal_opencvs_hsv_on_every_colour():
+    from mjnav.physics import perception as P
+
+    rgb = np.arange(2**24, dtype=np.uint32)
+    image = np.stack([(rgb >> 16) & 255, (rgb >> 8) & 255, rgb & 255], -1).astype(np.uint8)
+    image = image.reshape(4096, 4096, 3)
+    np.testing.assert_array_equal(P.label_image(image, P.SDIV, P.HDIV), P.label_pixels(image))
