@@ -21,6 +21,9 @@ from mjnav.world.rules import resolve_moves
 from mjnav.world.tiles import Tile
 
 
+_WALL = int(Tile.WALL)
+
+
 class Outcome(IntEnum):
     """What one robot's decision step came to, as reported in ``info["outcome"]``.
 
@@ -64,7 +67,7 @@ def wall_ahead(tiles: np.ndarray, move: int) -> bool:
     if half == 0:
         return False  # a 1×1 view sees only itself: drive and find out by contact
     r, c = neighbour((half, half), move)
-    return bool(tiles[r, c] == Tile.WALL)
+    return int(tiles[r, c]) == _WALL  # a plain int: numpy's compare with an IntEnum is slow
 
 
 def plan_moves(
