@@ -20,7 +20,6 @@ from mjnav.world.maze import Cell
 from mjnav.world.rules import resolve_moves
 from mjnav.world.tiles import Tile
 
-
 _WALL = int(Tile.WALL)
 
 
