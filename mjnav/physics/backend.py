@@ -17,13 +17,11 @@ from typing import Any
 import numpy as np
 
 from mjnav.physics import constants as K
-from mjnav.physics import controller as C
 from mjnav.physics import drive
 from mjnav.physics import planning as P
 from mjnav.physics.cameras import Cameras
 from mjnav.physics.config import PhysicsConfig
 from mjnav.physics.controller import DriveLimits
-from mjnav.physics.frames import cell_center
 from mjnav.physics.perception import segment_tiles
 from mjnav.physics.world import World
 from mjnav.world.config import NavConfig
@@ -35,6 +33,8 @@ from mjnav.world.tiles import observe_tiles, static_map
 LEADER_CLEARANCE = 0.04
 
 FrameCallback = Callable[["MujocoBackend"], None]
+#: Outcome members by value (a list index is faster than calling the enum).
+_OUTCOMES = list(P.Outcome)
 
 
 def drive_limits(config: PhysicsConfig) -> DriveLimits:
@@ -79,6 +79,7 @@ class MujocoBackend:
         self.cameras = Cameras(self.world, self.nav.view * self.config.px_per_tile)
         self._padded = static_map(layout, self.nav.view)
         w = self.world
+        self._plan = np.zeros((w.n_robots, 7), np.int64)  # drive.begin's input
         self._arrays = drive.DriveArrays.allocate(w.qpos_adr, w.qvel_adr, w.left_act,
                                                   w.right_act, w.origins)  # fmt: skip
         self._tiles = None
@@ -162,55 +163,36 @@ class MujocoBackend:
     ) -> tuple[list[P.Outcome], str | None]:
         """Run the controllers until all robots settle; (outcomes, fault or None)."""
         world = self._world()
-        n_rows, cs = world.layout.shape[0], self.config.cell_size
         d = self._arrays
         lim = self._lim
-        poses = world.poses()
-        d.flags[:] = 0
-        d.commands[:] = 0.0
-        d.index[:, drive.I_LEADER] = [-1 if lead is None else lead for lead in plan.leaders]
-        for i, target in enumerate(plan.targets):
-            home = cell_center(positions[i], n_rows, cs)
-            d.frame[i, drive.F_HOME_X], d.frame[i, drive.F_HOME_Y] = home
-            d.flags[i, drive.G_OUTCOME] = plan.outcomes[i]
-            # A parked robot holds its place on the goal: it is a ghost to the other
-            # robots and would otherwise creep on its two wheels over many steps, and its
-            # camera with it.
-            d.flags[i, drive.G_ACTIVE] = target is not None or arrived[i]
-            p = poses[i]
-            if target is not None:
-                cx, cy = cell_center(target, n_rows, cs)
-                d.frame[i, drive.F_CELL_X], d.frame[i, drive.F_CELL_Y] = cx, cy
-                C.start(d.states[i], p.x, p.y, p.yaw, cx, cy, lim)
-            elif arrived[i]:
-                C.start(d.states[i], p.x, p.y, p.yaw, home[0], home[1], lim)
-            else:
-                C.stop(d.states[i])
-        deadline = world.time + self.config.move_time_budget
-        data, every, reach, callback = (
-            world.data,
-            self.config.control_every,
-            self._reach,
-            self.frame_callback,
-        )
-        # Bound once: this loop runs ~35 times a decision step, and it is the env's own time.
+        plan_in = self._plan
+        for i, (cell, target) in enumerate(zip(positions, plan.targets, strict=True)):
+            lead = plan.leaders[i]
+            plan_in[i] = (*cell, *(target or (-1, -1)), -1 if lead is None else lead,
+                          plan.outcomes[i], arrived[i])  # fmt: skip
+        data = world.data
         qpos, qvel, ctrl = data.qpos, data.qvel, data.ctrl
-        index, frame, flags, states, commands = d.index, d.frame, d.flags, d.states, d.commands
+        drive.begin(qpos, d.ints, d.floats, plan_in, lim, world.layout.shape[0],
+                    self.config.cell_size)  # fmt: skip
+        deadline = world.time + self.config.move_time_budget
+        # Bound once: this loop runs ~35 times a decision step, and it is the env's own time.
+        every, reach, callback = self.config.control_every, self._reach, self.frame_callback
+        ints, floats = d.ints, d.floats
         tick, bumped, step, go_on = drive.tick, world.bumped_mask, world.step, drive.GO_ON
-        while tick(qpos, qvel, ctrl, index, frame, flags, states, commands, bumped(), lim,
-                   data.time, deadline, reach) == go_on:  # fmt: skip
+        while tick(qpos, qvel, ctrl, ints, floats, bumped(), lim, data.time, deadline,
+                   reach) == go_on:  # fmt: skip
             step(every)
             if callback is not None:
                 callback(self)
         # Checked once per decision step, not per physics call: a diverged state has been
         # reset by MuJoCo, so the drive ends by its time budget and reports it here.
-        outcomes = [P.Outcome(int(o)) for o in d.flags[:, drive.G_OUTCOME]]
+        outcomes = [_OUTCOMES[o] for o in ints[:, drive.I_OUTCOME].tolist()]
         fault = world.check_fault()
         if fault is not None:
             return outcomes, fault
         world.set_wheels([(0.0, 0.0)] * world.n_robots)
-        for i in range(world.n_robots):
-            if d.flags[i, drive.G_ACTIVE] and not outcomes[i]:
+        for i, active in enumerate(ints[:, drive.I_ACTIVE].tolist()):
+            if active and not outcomes[i]:
                 outcomes[i] = P.MOVED
         return outcomes, None
 
