@@ -1,10 +1,16 @@
 """Running a team of ``AgentPolicy`` networks: one decision step for every agent.
 
-``team_step`` is shared by the A3C workers (batches of env copies, gradients kept) and
-by ``PolicyAgent``, the adapter that plays the trained team in
-``learners.evaluation.evaluate.evaluate`` (one env, no gradients). Both feed each receiver the
-senders' straight-through bits of the previous step through ``relay``, so that in
-training a receiver's loss reaches the sender's message head.
+The one step loop of every caller: ``TeamCarry`` holds what a team carries from one
+decision step to the next (recurrent state, the bits it sent, who has arrived, the
+last moves), ``TeamCarry.act`` runs ``team_step`` on it, ``choose_moves`` picks the
+moves and ``TeamCarry.advance`` moves it on past the env step, starting the copies
+whose episode ended from zeros. The training rollouts (``learners.training.worker``),
+PPO's replay, the batch evaluation (``learners.evaluation.batch``) and the one-env
+``learners.evaluation.agent.PolicyAgent`` all step through it.
+
+``team_step`` feeds each receiver the senders' straight-through bits of the previous
+step through ``relay``, so that in training a receiver's loss reaches the sender's
+message head.
 """
 
 from __future__ import annotations
