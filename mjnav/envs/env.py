@@ -30,9 +30,10 @@ ENV_NAME = "coop_nav_v0"
 class Backend(Protocol):
     """What a backend does; ``CoopNavEnv`` does everything else."""
 
-    def reset(self, layout: Layout) -> list[dict[str, Any]]:
+    def reset(self, layout: Layout, rng: np.random.Generator) -> list[dict[str, Any]]:
         """Start an episode on ``layout``; the extra info entries of each agent at reset
-        (the same keys ``execute`` reports, so an agent's info keys never change)."""
+        (the same keys ``execute`` reports, so an agent's info keys never change).
+        ``rng`` draws the backend's own randomness (e.g. camera noise), seeded by the env."""
         ...
 
     def execute(
@@ -76,6 +77,7 @@ class CoopNavEnv(ParallelEnv):
         self._pinned = config.pinned_layout
         self._layout_rng: np.random.Generator | None = None
         self._channel_rng: np.random.Generator | None = None
+        self._backend_rng: np.random.Generator | None = None
         self.layout: Layout | None = None
         self._started = False
 
@@ -97,9 +99,12 @@ class CoopNavEnv(ParallelEnv):
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, dict[str, Any]]]:
         if seed is not None or self._layout_rng is None:
-            layout_seq, channel_seq = np.random.SeedSequence(seed).spawn(2)
+            # Children 0 and 1 are the layout and channel streams the batch backend draws
+            # too (mjnav.envs.batch); child 2 is the backend's own (camera noise).
+            layout_seq, channel_seq, backend_seq = np.random.SeedSequence(seed).spawn(3)
             self._layout_rng = np.random.default_rng(layout_seq)
             self._channel_rng = np.random.default_rng(channel_seq)
+            self._backend_rng = np.random.default_rng(backend_seq)
         # Other option keys are ignored, as PettingZoo's API test expects.
         self.layout = self._draw_layout((options or {}).get("layout"))
         cfg = self.config
@@ -110,7 +115,7 @@ class CoopNavEnv(ParallelEnv):
         self._shortest = self.layout.shortest_paths()
         self._steps = 0
         self._received = np.zeros((cfg.n_agents, max(cfg.n_agents - 1, 0), cfg.comm_bits), np.uint8)
-        extra = self.backend.reset(self.layout)
+        extra = self.backend.reset(self.layout, self._backend_rng)
         self._started = True
         return self._observations(), self._infos([0] * cfg.n_agents, extra)
 

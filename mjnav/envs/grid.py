@@ -20,7 +20,8 @@ class GridBackend:
         self.config = config
         self._layout: Layout | None = None
 
-    def reset(self, layout: Layout) -> list[dict[str, Any]]:
+    def reset(self, layout: Layout, rng: np.random.Generator | None = None) -> list[dict[str, Any]]:
+        """Start an episode; the grid draws nothing from ``rng``."""
         self._layout = layout
         self._walls = layout.walls.tolist()
         self._padded = static_map(layout, self.config.view)

@@ -22,7 +22,7 @@ from mjnav.physics import planning as P
 from mjnav.physics.cameras import Cameras
 from mjnav.physics.config import PhysicsConfig
 from mjnav.physics.controller import DriveLimits
-from mjnav.physics.perception import segment_tiles
+from mjnav.physics.perception import add_pixel_noise, segment_tiles
 from mjnav.physics.world import World
 from mjnav.world.config import NavConfig
 from mjnav.world.maze import Cell, Layout
@@ -73,7 +73,14 @@ class MujocoBackend:
         self.last_images: list[np.ndarray] | None = None
 
     # -- Backend protocol ----------------------------------------------------------
-    def reset(self, layout: Layout) -> list[dict[str, Any]]:
+    def reset(self, layout: Layout, rng: np.random.Generator | None = None) -> list[dict[str, Any]]:
+        """Build the world of ``layout``. ``rng`` draws the episode's camera noise; it is
+        needed when ``pixel_noise`` is on (the env passes its seeded stream)."""
+        if rng is None and self.config.pixel_noise > 0:
+            raise ValueError(
+                f"pixel_noise={self.config.pixel_noise} needs a numpy Generator in reset(); got None"
+            )
+        self._rng = rng
         self._close_cameras()
         self.world = World(layout, self.config, self.nav.view)
         self.cameras = Cameras(self.world, self.nav.view * self.config.px_per_tile)
@@ -153,10 +160,15 @@ class MujocoBackend:
         if needs_images:
             assert self.cameras is not None
             self.last_images = [self.cameras.ego(i) for i in range(world.n_robots)]
+            if self.config.pixel_noise > 0:
+                assert self._rng is not None
+                self.last_images = [add_pixel_noise(im, self.config.pixel_noise, self._rng)
+                                    for im in self.last_images]  # fmt: skip
         if self.config.perception == "oracle":
             return self.true_tiles(positions)
         view = self.nav.view
-        return [segment_tiles(image, view) for image in self.last_images or []]
+        smooth = self.config.pixel_noise > 0  # a noisy camera's images are denoised first
+        return [segment_tiles(image, view, smooth) for image in self.last_images or []]
 
     def _drive(
         self, positions: list[Cell], plan: P.MovePlan, arrived: list[bool]

@@ -56,6 +56,9 @@ class PhysicsConfig:
     """Sim seconds one decision step may take before unfinished moves time out."""
     allow_reverse: bool = True
     """Drive backwards into a cell behind instead of turning around."""
+    pixel_noise: float = 0.0
+    """Standard deviation (0..255 units) of Gaussian noise on every channel of every pixel
+    of the egocentric images, drawn each frame from the env's seeded stream; 0: none."""
 
     def __post_init__(self) -> None:
         _check(self.cell_size >= MIN_CELL_SIZE, "cell_size", self.cell_size, f"≥ {MIN_CELL_SIZE} m")
@@ -87,6 +90,7 @@ class PhysicsConfig:
             "in (0, 0.5) rad",
         )
         _check(self.move_time_budget > 0, "move_time_budget", self.move_time_budget, "> 0 s")
+        _check(0 <= self.pixel_noise <= 64, "pixel_noise", self.pixel_noise, "in [0, 64]")
 
     @property
     def control_dt(self) -> float:

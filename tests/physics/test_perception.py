@@ -108,3 +108,48 @@ def test_compiled_labels_equal_opencvs_hsv_on_every_colour():
     image = np.stack([(rgb >> 16) & 255, (rgb >> 8) & 255, rgb & 255], -1).astype(np.uint8)
     image = image.reshape(4096, 4096, 3)
     np.testing.assert_array_equal(P.label_image(image, P.SDIV, P.HDIV), P.label_pixels(image))
+
+
+def test_pixel_noise_is_drawn_from_the_env_seed_and_the_segmenter_holds_under_it():
+    import mjnav
+
+    def images(seed, **kw):
+        env = mjnav.parallel_env("mujoco", size=9, return_image=True, **kw)
+        obs, _ = env.reset(seed=seed)
+        obs2, *_ = env.step({a: 0 for a in env.agents})
+        env.close()
+        return [o["image"] for o in (*obs.values(), *obs2.values())]
+
+    clean = images(3)
+    noisy, again, other = (
+        images(3, pixel_noise=8),
+        images(3, pixel_noise=8),
+        images(4, pixel_noise=8),
+    )
+    assert all(np.array_equal(a, b) for a, b in zip(noisy, again, strict=True))  # same seed
+    assert not np.array_equal(noisy[0], other[0])  # another seed, another draw
+    diff = np.abs(noisy[0].astype(int) - clean[0].astype(int))
+    assert 4 < diff.std() < 12 and not np.array_equal(images(3, pixel_noise=0)[0], noisy[0])
+    assert all(np.array_equal(a, b) for a, b in zip(images(3, pixel_noise=0), clean, strict=True))
+
+
+@pytest.mark.slow
+def test_tiles_stay_right_under_pixel_noise_on_held_out_layouts():
+    from tests.physics.lockstep import run_lockstep
+
+    stats = run_lockstep(10, 0.25, steps=60, size=13, pixel_noise=8)
+    assert stats.perception >= 0.999, stats.perception
+    assert stats.agreement >= 0.995
+
+
+def test_pixel_noise_needs_a_generator_and_a_sane_value():
+    import mjnav
+    from mjnav.world.config import ConfigError
+
+    with pytest.raises(ConfigError, match="pixel_noise=-1"):
+        mjnav.parallel_env("mujoco", pixel_noise=-1)
+    backend = MujocoBackend(NavConfig(size=(7, 7)), PhysicsConfig(pixel_noise=4.0))
+    layout = generate_layout((7, 7), 0.1, 2, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="pixel_noise=4.0 needs a numpy Generator"):
+        backend.reset(layout)
+    backend.close()
