@@ -22,6 +22,7 @@ from mjnav.physics import planning as P
 from mjnav.physics.cameras import Cameras
 from mjnav.physics.config import PhysicsConfig
 from mjnav.physics.controller import DriveLimits
+from mjnav.physics.lighting import vary_lights
 from mjnav.physics.perception import add_pixel_noise, segment_tiles
 from mjnav.physics.world import World
 from mjnav.world.config import NavConfig
@@ -76,13 +77,16 @@ class MujocoBackend:
     def reset(self, layout: Layout, rng: np.random.Generator | None = None) -> list[dict[str, Any]]:
         """Build the world of ``layout``. ``rng`` draws the episode's camera noise; it is
         needed when ``pixel_noise`` is on (the env passes its seeded stream)."""
-        if rng is None and self.config.pixel_noise > 0:
+        if rng is None and self.config.randomises:
             raise ValueError(
-                f"pixel_noise={self.config.pixel_noise} needs a numpy Generator in reset(); got None"
+                "camera noise or light variation (pixel_noise, light_jitter, light_tint, "
+                "light_tilt) needs a numpy Generator in reset(); got None"
             )
         self._rng = rng
         self._close_cameras()
         self.world = World(layout, self.config, self.nav.view)
+        if rng is not None:
+            vary_lights(self.world.model, self.config, rng)
         self.cameras = Cameras(self.world, self.nav.view * self.config.px_per_tile)
         self._padded = static_map(layout, self.nav.view)
         w = self.world

@@ -59,6 +59,15 @@ class PhysicsConfig:
     pixel_noise: float = 0.0
     """Standard deviation (0..255 units) of Gaussian noise on every channel of every pixel
     of the egocentric images, drawn each frame from the env's seeded stream; 0: none."""
+    light_jitter: float = 0.0
+    """Per episode, every light's intensity (the headlight's ambient and diffuse, the sun's
+    diffuse) is scaled by a factor drawn uniformly in [1 − this, 1 + this]; 0: none."""
+    light_tint: float = 0.0
+    """Per episode, each colour channel of every light is scaled by a factor drawn
+    uniformly in [1 − this, 1 + this] (a warm or cold light); 0: none."""
+    light_tilt: float = 0.0
+    """Per episode, the sun's direction is tilted by up to this many radians, in a
+    uniformly drawn direction; 0: none."""
 
     def __post_init__(self) -> None:
         _check(self.cell_size >= MIN_CELL_SIZE, "cell_size", self.cell_size, f"≥ {MIN_CELL_SIZE} m")
@@ -91,6 +100,15 @@ class PhysicsConfig:
         )
         _check(self.move_time_budget > 0, "move_time_budget", self.move_time_budget, "> 0 s")
         _check(0 <= self.pixel_noise <= 64, "pixel_noise", self.pixel_noise, "in [0, 64]")
+        for key in ("light_jitter", "light_tint"):
+            _check(0 <= getattr(self, key) < 1, key, getattr(self, key), "in [0, 1)")
+        _check(0 <= self.light_tilt <= 1.0, "light_tilt", self.light_tilt, "in [0, 1] rad")
+
+    @property
+    def randomises(self) -> bool:
+        """Some option draws from the backend's generator."""
+        return any(getattr(self, k) > 0 for k in ("pixel_noise", "light_jitter", "light_tint",
+                                                   "light_tilt"))  # fmt: skip
 
     @property
     def control_dt(self) -> float:

@@ -148,8 +148,42 @@ def test_pixel_noise_needs_a_generator_and_a_sane_value():
 
     with pytest.raises(ConfigError, match="pixel_noise=-1"):
         mjnav.parallel_env("mujoco", pixel_noise=-1)
+    with pytest.raises(ConfigError, match="light_tint=1.5"):
+        mjnav.parallel_env("mujoco", light_tint=1.5)
     backend = MujocoBackend(NavConfig(size=(7, 7)), PhysicsConfig(pixel_noise=4.0))
     layout = generate_layout((7, 7), 0.1, 2, np.random.default_rng(0))
-    with pytest.raises(ValueError, match="pixel_noise=4.0 needs a numpy Generator"):
+    with pytest.raises(ValueError, match="needs a numpy Generator in reset"):
         backend.reset(layout)
     backend.close()
+
+
+def test_light_variation_is_drawn_per_episode_from_the_seed_and_the_tiles_hold():
+    import mjnav
+
+    kw = {"light_jitter": 0.3, "light_tint": 0.15, "light_tilt": 0.4}
+
+    def lights(seed, **options):
+        env = mjnav.parallel_env("mujoco", size=9, **options)
+        env.reset(seed=seed)
+        m = env.backend.world.model
+        out = (m.light_diffuse.copy(), m.light_dir.copy(), np.array(m.vis.headlight.ambient))
+        env.close()
+        return out
+
+    clean, varied = lights(5), lights(5, **kw)
+    assert all(np.array_equal(a, b) for a, b in zip(varied, lights(5, **kw), strict=True))
+    assert not np.allclose(varied[0], clean[0]) and not np.allclose(varied[1], clean[1])
+    assert not np.allclose(lights(6, **kw)[0], varied[0])  # another seed, another light
+    assert np.isclose(np.linalg.norm(varied[1][0]), 1.0)
+    assert all(
+        np.array_equal(a, b) for a, b in zip(lights(5, light_jitter=0.0), clean, strict=True)
+    )
+
+
+@pytest.mark.slow
+def test_tiles_stay_right_under_light_variation_on_held_out_layouts():
+    from tests.physics.lockstep import run_lockstep
+
+    stats = run_lockstep(8, 0.25, steps=60, size=13, light_jitter=0.3, light_tint=0.15,
+                         light_tilt=0.4)  # fmt: skip
+    assert stats.perception >= 0.999, stats.perception
