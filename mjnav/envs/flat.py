@@ -33,17 +33,14 @@ from mjnav.envs.env import CoopNavEnv
 from mjnav.envs.registry import FLAT_ENCODINGS
 from mjnav.world.tiles import N_TILE_CLASSES
 
-#: The tile encodings (registered in mjnav.envs.registry).
-TILE_ENCODINGS = FLAT_ENCODINGS
-
 
 class FlatNavEnv(ParallelEnv):
     """``CoopNavEnv`` with a flat float32 ``Box`` observation and a flat action."""
 
     def __init__(self, env: CoopNavEnv, tiles: str = "onehot"):
-        if tiles not in TILE_ENCODINGS:
+        if tiles not in FLAT_ENCODINGS:
             raise ValueError(
-                f"tiles={tiles!r} is not an encoding: expected one of {TILE_ENCODINGS}"
+                f"tiles={tiles!r} is not an encoding: expected one of {FLAT_ENCODINGS}"
             )
         self.env = env
         self.tiles = tiles

@@ -64,10 +64,6 @@ class DriveArrays:
         floats[:, F_STATE + C.S_DIRECTION] = 1.0
         return cls(ints, floats)
 
-    def state(self, i: int) -> np.ndarray:
-        """Robot ``i``'s controller state row (a view)."""
-        return self.floats[i, F_STATE : F_STATE + C.N_STATE]
-
 
 @njit(cache=True, nogil=True)
 def pose(
