@@ -4,7 +4,12 @@ The egocentric camera looks straight down with north up and spans exactly
 ``view × view`` cells, so tile (i, j) is the pixel block of row i, column j. Pixels are
 labelled by colour in HSV, which separates the scene's paints regardless of how
 brightly each surface is lit: unsaturated bright = floor, unsaturated dark = wall
-(tops and sides), saturated green = goal pad, any other saturated hue = a robot.
+(tops and sides), saturated green = goal pad, any other saturated hue = a robot. A
+robot's camera has automatic white balance and exposure: before labelling, each
+channel is scaled so that the brightest tenth of the image (the floor, which every
+view shows around the robot's own cell) has the floor's paint colour, so a warm, cold,
+dim or bright light reads as the clean one. Paint also needs an absolute colourfulness
+(max − min of RGB), so a dark, slightly tinted wall side is not a robot.
 Each tile then votes over a window inside it (one compiled pass over the pixels), so a robot off its cell centre by up to
 a tenth of a cell (a sub-pixel shift of every tile at 8 px per tile) and the parallax
 of the wall tops do not change the answer. Precedence follows ``mjnav.world.tiles``: SELF
@@ -24,6 +29,9 @@ GOAL_HUE = (45, 85)
 #: Saturation (0..255) above which a pixel is paint (goal or robot), not floor or wall.
 MIN_PAINT_SATURATION = 100
 MIN_PAINT_VALUE = 50
+#: Colourfulness (max − min of R, G, B, 0..255) a pixel needs to be paint. The paints
+#: have 130 (goal) to 190 (robots) under the clean light; the floor 5, a wall 10.
+MIN_PAINT_CHROMA = 40
 #: Value (0..255) below which an unsaturated pixel is wall.
 MAX_WALL_VALUE = 110
 #: Fractions of a tile's outer window that make it GOAL or AGENT.
@@ -31,6 +39,15 @@ GOAL_FRACTION = 0.15
 AGENT_FRACTION = 0.15
 #: Fraction of a tile's inner window that makes it WALL.
 WALL_FRACTION = 0.5
+#: White balance: the fraction of brightest pixels (by R + G + B) taken as the floor.
+BRIGHT_FRACTION = 0.1
+#: The colour the floor is balanced to (the clean scene's floor, as rendered), and the
+#: limits of a channel's gain.
+REFERENCE_RGB = (235, 235, 229)
+MIN_GAIN, MAX_GAIN = 0.4, 4.0
+#: Gains are fixed point with this many fractional bits (``GAIN_ONE`` is 1.0).
+GAIN_SHIFT = 12
+GAIN_ONE = 1 << GAIN_SHIFT
 #: OpenCV's fixed-point reciprocal tables of its 8-bit RGB→HSV (hsv_shift 12, hue range
 #: 180), so the compiled labeller reads each pixel exactly as ``cv2.cvtColor`` would
 #: (tests/physics/test_perception.py checks all 2²⁴ colours).
@@ -51,12 +68,21 @@ def label_pixels(image: np.ndarray) -> np.ndarray:
     """Per-pixel classes (uint8 (H, W) of FLOOR, WALL, GOAL, AGENT) of an RGB uint8 image."""
     hsv = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2HSV)
     hue, sat, val = hsv[..., 0], hsv[..., 1], hsv[..., 2]
-    paint = (sat >= MIN_PAINT_SATURATION) & (val >= MIN_PAINT_VALUE)
+    chroma = val.astype(np.int16) - np.asarray(image).min(axis=-1)
+    paint = (sat >= MIN_PAINT_SATURATION) & (val >= MIN_PAINT_VALUE) & (chroma >= MIN_PAINT_CHROMA)
     goal = paint & (hue >= GOAL_HUE[0]) & (hue <= GOAL_HUE[1])
     labels = np.where(val < MAX_WALL_VALUE, np.uint8(Tile.WALL), np.uint8(Tile.FLOOR))
     labels[paint] = Tile.AGENT
     labels[goal] = Tile.GOAL
     return labels
+
+
+def white_balance(image: np.ndarray) -> np.ndarray:
+    """``image`` (RGB uint8) with the camera's white balance and exposure applied: each
+    channel scaled by ``white_gains``, as ``segment_tiles`` sees it before labelling."""
+    gains = white_gains(np.ascontiguousarray(image), REFERENCE_RGB_ARRAY)
+    scaled = (image.astype(np.int64) * gains + GAIN_ONE // 2) >> GAIN_SHIFT
+    return np.minimum(scaled, 255).astype(np.uint8)
 
 
 def add_pixel_noise(image: np.ndarray, std: float, rng: np.random.Generator) -> np.ndarray:
@@ -89,13 +115,15 @@ def segment_tiles(image: np.ndarray, view: int, smooth: bool = False) -> np.ndar
         image = cv2.resize(image, (ppt * view, ppt * view), interpolation=cv2.INTER_AREA)
     if smooth:
         image = cv2.blur(image, (3, 3))
+    image = np.ascontiguousarray(image)
+    gains = white_gains(image, REFERENCE_RGB_ARRAY)
     outer = max(1, ppt // 8)
     inner = ppt // 4
     n_ring = (ppt - 2 * outer) ** 2
     n_core = (ppt - 2 * inner) ** 2
     tiles = np.empty((view, view), np.int8)
     _vote(image, view, ppt, outer, inner, GOAL_FRACTION * n_ring, AGENT_FRACTION * n_ring,
-          WALL_FRACTION * n_core, SDIV, HDIV, tiles)  # fmt: skip
+          WALL_FRACTION * n_core, gains, SDIV, HDIV, tiles)  # fmt: skip
     tiles[view // 2, view // 2] = Tile.SELF
     return tiles
 
@@ -106,7 +134,7 @@ def _label(r: int, g: int, b: int, sdiv: np.ndarray, hdiv: np.ndarray) -> int:
     v = max(r, g, b)
     diff = v - min(r, g, b)
     sat = (diff * sdiv[v] + (1 << (HSV_SHIFT - 1))) >> HSV_SHIFT
-    if sat >= MIN_PAINT_SATURATION and v >= MIN_PAINT_VALUE:
+    if sat >= MIN_PAINT_SATURATION and v >= MIN_PAINT_VALUE and diff >= MIN_PAINT_CHROMA:
         if v == r:
             h = g - b
         elif v == g:
@@ -120,6 +148,42 @@ def _label(r: int, g: int, b: int, sdiv: np.ndarray, hdiv: np.ndarray) -> int:
             return TILE_GOAL
         return TILE_AGENT
     return TILE_WALL if v < MAX_WALL_VALUE else TILE_FLOOR
+
+
+REFERENCE_RGB_ARRAY = np.array(REFERENCE_RGB, np.int64)
+
+
+@njit(cache=True, nogil=True)
+def white_gains(image: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """Fixed-point gains (int64 (3,), ``GAIN_ONE`` = 1.0) that map the mean colour of the
+    brightest ``BRIGHT_FRACTION`` of the pixels to ``reference``, each clipped to
+    [``MIN_GAIN``, ``MAX_GAIN``]."""
+    h, w = image.shape[0], image.shape[1]
+    hist = np.zeros(766, np.int64)
+    for y in range(h):
+        for x in range(w):
+            hist[np.int64(image[y, x, 0]) + np.int64(image[y, x, 1]) + np.int64(image[y, x, 2])] += 1
+    need = max(1, int(BRIGHT_FRACTION * h * w))
+    threshold, count = 765, 0
+    while threshold > 0 and count + hist[threshold] < need:
+        count += hist[threshold]
+        threshold -= 1
+    sums = np.zeros(3, np.int64)
+    n = 0
+    for y in range(h):
+        for x in range(w):
+            r, g, b = np.int64(image[y, x, 0]), np.int64(image[y, x, 1]), np.int64(image[y, x, 2])
+            if r + g + b >= threshold:
+                sums[0] += r
+                sums[1] += g
+                sums[2] += b
+                n += 1
+    gains = np.empty(3, np.int64)
+    for c in range(3):
+        mean = max(sums[c] / n, 1.0)
+        gain = min(max(reference[c] / mean, MIN_GAIN), MAX_GAIN)
+        gains[c] = np.int64(gain * GAIN_ONE + 0.5)
+    return gains
 
 
 @njit(cache=True, nogil=True)
@@ -138,11 +202,14 @@ def label_image(image: np.ndarray, sdiv: np.ndarray, hdiv: np.ndarray) -> np.nda
 @njit(cache=True, nogil=True)
 def _vote(
     image: np.ndarray, view: int, ppt: int, outer: int, inner: int,
-    goal_need: float, agent_need: float, wall_need: float, sdiv: np.ndarray,
-    hdiv: np.ndarray, tiles: np.ndarray,
+    goal_need: float, agent_need: float, wall_need: float, gains: np.ndarray,
+    sdiv: np.ndarray, hdiv: np.ndarray, tiles: np.ndarray,
 ) -> None:  # fmt: skip
-    """Each tile's class from its pixels' votes, one pass (``label_pixels``'s classes):
-    GOAL or AGENT paint over the outer window, WALL over the inner one, else FLOOR."""
+    """Each tile's class from its pixels' votes, one pass (``label_pixels``'s classes of
+    the image scaled by ``gains``): GOAL or AGENT paint over the outer window, WALL over
+    the inner one, else FLOOR."""
+    half = GAIN_ONE // 2
+    gr, gg, gb = gains[0], gains[1], gains[2]
     for ti in range(view):
         for tj in range(view):
             goal = agent = wall = 0
@@ -150,8 +217,10 @@ def _vote(
                 in_core_row = inner <= y < ppt - inner
                 for x in range(outer, ppt - outer):
                     py, px = ti * ppt + y, tj * ppt + x
-                    label = _label(np.int64(image[py, px, 0]), np.int64(image[py, px, 1]),
-                                   np.int64(image[py, px, 2]), sdiv, hdiv)  # fmt: skip
+                    r = min((np.int64(image[py, px, 0]) * gr + half) >> GAIN_SHIFT, 255)
+                    g = min((np.int64(image[py, px, 1]) * gg + half) >> GAIN_SHIFT, 255)
+                    b = min((np.int64(image[py, px, 2]) * gb + half) >> GAIN_SHIFT, 255)
+                    label = _label(r, g, b, sdiv, hdiv)
                     if label == TILE_GOAL:
                         goal += 1
                     elif label == TILE_AGENT:

@@ -69,7 +69,7 @@ def votes_from_labels(image: np.ndarray, view: int) -> np.ndarray:
     from mjnav.physics import perception as P
 
     ppt = image.shape[0] // view
-    labels = P.label_pixels(image).reshape(view, ppt, view, ppt)
+    labels = P.label_pixels(P.white_balance(image)).reshape(view, ppt, view, ppt)
     outer, inner = max(1, ppt // 8), ppt // 4
     ring = labels[:, outer : ppt - outer, :, outer : ppt - outer]
     core = labels[:, inner : ppt - inner, :, inner : ppt - inner]
