@@ -54,7 +54,7 @@ def parallel_env(
         )
     # PhysicsConfig lives in a module that does not import MuJoCo.
     from mjnav.envs.env import CoopNavEnv
-    from mjnav.physics.config import PHYSICS_KEYS, PhysicsConfig, split_overrides
+    from mjnav.physics.config import REALISM_KEYS, PhysicsConfig, split_overrides
 
     nav_keys, phys_keys = split_overrides(overrides, backend)
     if physics is not None and backend != "mujoco":
@@ -64,7 +64,10 @@ def parallel_env(
     if backend == "mujoco":
         from mjnav.physics.backend import MujocoBackend
 
-        pbase = {} if physics is None else {k: getattr(physics, k) for k in PHYSICS_KEYS}
+        fields = () if physics is None else physics.__dataclass_fields__
+        # A preset given here replaces the realism options of ``physics``.
+        drop = REALISM_KEYS if "preset" in phys_keys else ()
+        pbase = {k: getattr(physics, k) for k in fields if k not in drop}
         pcfg = PhysicsConfig.from_dict({**pbase, **phys_keys})
         env = CoopNavEnv(cfg, MujocoBackend(cfg, pcfg), render_mode=render_mode)
     else:

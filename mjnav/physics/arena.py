@@ -17,11 +17,15 @@ from mjnav.physics.config import PhysicsConfig
 from mjnav.physics.frames import cell_center
 from mjnav.physics.mj import mjcf
 from mjnav.physics.robot import RobotBuilder
+from mjnav.physics.variation import TEXTURED
 from mjnav.world.maze import Layout
 
 #: Largest frame (pixels) an offscreen renderer of this world may draw, for videos.
 MAX_RENDER_SIZE = 1024
 OVERVIEW_FOVY = 45.0
+#: The grain textures (``PhysicsConfig.texture_noise``): texels a side, texels a cell.
+GRAIN_TEXELS = 64
+GRAIN_TEXELS_PER_CELL = 4
 
 
 class ArenaBuilder:
@@ -61,9 +65,18 @@ class ArenaBuilder:
         return self._root
 
     def _add_materials(self) -> None:
+        grain = self._config.texture_noise > 0
         for name, rgb in (("floor", K.FLOOR_RGB), ("wall", K.WALL_RGB), ("goal", K.GOAL_RGB)):
+            texture = {}
+            if grain and name in TEXTURED:
+                # White for now: mjnav.physics.variation draws the grain per episode.
+                self._root.asset.add("texture", name=TEXTURED[name], type="2d", builtin="flat",
+                                     width=GRAIN_TEXELS, height=GRAIN_TEXELS, rgb1=[1, 1, 1])  # fmt: skip
+                repeat = GRAIN_TEXELS_PER_CELL / (GRAIN_TEXELS * self._config.cell_size)
+                texture = {"texture": TEXTURED[name], "texuniform": True,
+                           "texrepeat": [repeat, repeat]}  # fmt: skip
             self._root.asset.add(
-                "material", name=name, rgba=[*rgb, 1.0], specular=0.0, shininess=0.0
+                "material", name=name, rgba=[*rgb, 1.0], specular=0.0, shininess=0.0, **texture
             )
 
     def _add_floor_and_goal(self) -> None:

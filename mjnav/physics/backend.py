@@ -20,10 +20,10 @@ from mjnav.physics import constants as K
 from mjnav.physics import drive
 from mjnav.physics import planning as P
 from mjnav.physics.cameras import Cameras
-from mjnav.physics.config import PhysicsConfig
+from mjnav.physics.config import REALISM_KEYS, PhysicsConfig
 from mjnav.physics.controller import DriveLimits
-from mjnav.physics.lighting import vary_lights
 from mjnav.physics.perception import add_pixel_noise, segment_tiles
+from mjnav.physics.variation import shaken, vary_appearance
 from mjnav.physics.world import World
 from mjnav.world.config import NavConfig
 from mjnav.world.maze import Cell, Layout
@@ -75,24 +75,28 @@ class MujocoBackend:
 
     # -- Backend protocol ----------------------------------------------------------
     def reset(self, layout: Layout, rng: np.random.Generator | None = None) -> list[dict[str, Any]]:
-        """Build the world of ``layout``. ``rng`` draws the episode's camera noise; it is
-        needed when ``pixel_noise`` is on (the env passes its seeded stream)."""
+        """Build the world of ``layout``. ``rng`` draws the episode's realism (camera
+        noise, lights, paints, textures, camera mounts, wheel slip); it is needed when
+        any of those options is on (the env passes its seeded stream)."""
         if rng is None and self.config.randomises:
+            on = [k for k in REALISM_KEYS if getattr(self.config, k)]
             raise ValueError(
-                "camera noise or light variation (pixel_noise, light_jitter, light_tint, "
-                "light_tilt) needs a numpy Generator in reset(); got None"
+                f"the realism options {', '.join(on)} need a numpy Generator in reset(); got None"
             )
         self._rng = rng
         self._close_cameras()
         self.world = World(layout, self.config, self.nav.view)
         if rng is not None:
-            vary_lights(self.world.model, self.config, rng)
+            vary_appearance(self.world.model, self.config, rng, self.world.ego_cameras,
+                            self.world.n_robots)  # fmt: skip
+            self.world.forward()  # the cameras' poses from the varied mounts
         self.cameras = Cameras(self.world, self.nav.view * self.config.px_per_tile)
         self._padded = static_map(layout, self.nav.view)
         w = self.world
         self._plan = np.zeros((w.n_robots, 7), np.int64)  # drive.begin's input
         self._arrays = drive.DriveArrays.allocate(w.qpos_adr, w.qvel_adr, w.left_act,
                                                   w.right_act, w.origins)  # fmt: skip
+        self._slip = np.ones((w.n_robots, 2))  # each wheel's traction this tick
         self._tiles = None
         self.last_images = None
         starts = list(layout.starts)
@@ -163,7 +167,17 @@ class MujocoBackend:
         needs_images = self.config.perception == "camera" or self.config.return_image
         if needs_images:
             assert self.cameras is not None
-            self.last_images = [self.cameras.ego(i) for i in range(world.n_robots)]
+            if self.config.camera_shake > 0:
+                assert self._rng is not None
+                self.last_images = []
+                model, xmat = world.model, world.data.cam_xmat
+                for i, cam in enumerate(world.ego_cameras):
+                    # A track camera's orientation is cam_mat0 until the next mj_step.
+                    xmat[cam] = shaken(model.cam_mat0[cam], self.config.camera_shake,
+                                       self._rng)  # fmt: skip
+                    self.last_images.append(self.cameras.ego(i))
+            else:
+                self.last_images = [self.cameras.ego(i) for i in range(world.n_robots)]
             if self.config.pixel_noise > 0:
                 assert self._rng is not None
                 self.last_images = [add_pixel_noise(im, self.config.pixel_noise, self._rng)
@@ -193,11 +207,18 @@ class MujocoBackend:
         deadline = world.time + self.config.move_time_budget
         # Bound once: this loop runs ~35 times a decision step, and it is the env's own time.
         every, reach, callback = self.config.control_every, self._reach, self.frame_callback
-        ints, floats = d.ints, d.floats
+        ints, floats, slip = d.ints, d.floats, self._slip
         tick, bumped, step, go_on = drive.tick, world.bumped_mask, world.step, drive.GO_ON
+        slipping = self.config.wheel_slip > 0
+        if slipping:
+            assert self._rng is not None
+            low, draw = 1.0 - self.config.wheel_slip, self._rng.uniform
+            slip[:] = draw(low, 1.0, slip.shape)
         while tick(qpos, qvel, ctrl, ints, floats, bumped(), lim, data.time, deadline,
-                   reach) == go_on:  # fmt: skip
+                   reach, slip) == go_on:  # fmt: skip
             step(every)
+            if slipping:
+                slip[:] = draw(low, 1.0, slip.shape)
             if callback is not None:
                 callback(self)
         # Checked once per decision step, not per physics call: a diverged state has been

@@ -68,6 +68,26 @@ class PhysicsConfig:
     light_tilt: float = 0.0
     """Per episode, the sun's direction is tilted by up to this many radians, in a
     uniformly drawn direction; 0: none."""
+    colour_jitter: float = 0.0
+    """Per episode, each colour channel of the floor's, walls', goal's and each robot's
+    paint is scaled by a factor drawn uniformly in [1 − this, 1 + this]; 0: none."""
+    texture_noise: float = 0.0
+    """Floor and walls carry a grain texture (a quarter of a cell a texel) whose texels'
+    brightness is a factor drawn per episode uniformly in [1 − this, 1]; 0: plain paint."""
+    camera_tilt: float = 0.0
+    """Per episode, each egocentric camera's mount is tilted (pitch and roll) by an angle
+    drawn uniformly in [0, this] radians, towards a uniformly drawn direction; 0: none.
+    The image shifts by camera height × tan(angle) on the floor: 0.01 rad is 0.14 cells
+    (1.1 px) at the default 14-cell height."""
+    camera_offset: float = 0.0
+    """Per episode, each egocentric camera is mounted this many metres (at most, drawn
+    uniformly) off the chassis centre, in a uniformly drawn direction; 0: none."""
+    camera_shake: float = 0.0
+    """Per frame, each egocentric camera is tilted by a pitch and a roll, each drawn from a
+    normal of this deviation in radians (the chassis rocking on its casters); 0: none."""
+    wheel_slip: float = 0.0
+    """Per control tick, each wheel turns at a fraction of its commanded speed drawn
+    uniformly in [1 − this, 1] (traction lost on the floor); 0: none."""
 
     def __post_init__(self) -> None:
         _check(self.cell_size >= MIN_CELL_SIZE, "cell_size", self.cell_size, f"≥ {MIN_CELL_SIZE} m")
@@ -103,12 +123,21 @@ class PhysicsConfig:
         for key in ("light_jitter", "light_tint"):
             _check(0 <= getattr(self, key) < 1, key, getattr(self, key), "in [0, 1)")
         _check(0 <= self.light_tilt <= 1.0, "light_tilt", self.light_tilt, "in [0, 1] rad")
+        for key, top in (("colour_jitter", 0.5), ("texture_noise", 0.9), ("wheel_slip", 0.5)):
+            _check(0 <= getattr(self, key) <= top, key, getattr(self, key), f"in [0, {top}]")
+        for key in ("camera_tilt", "camera_shake"):
+            _check(0 <= getattr(self, key) <= 0.1, key, getattr(self, key), "in [0, 0.1] rad")
+        _check(
+            0 <= self.camera_offset <= 0.1 * self.cell_size,
+            "camera_offset",
+            self.camera_offset,
+            f"in [0, {0.1 * self.cell_size}] m (10% of a cell)",
+        )
 
     @property
     def randomises(self) -> bool:
         """Some option draws from the backend's generator."""
-        return any(getattr(self, k) > 0 for k in ("pixel_noise", "light_jitter", "light_tint",
-                                                   "light_tilt"))  # fmt: skip
+        return any(getattr(self, k) > 0 for k in REALISM_KEYS)
 
     @property
     def control_dt(self) -> float:
@@ -117,7 +146,57 @@ class PhysicsConfig:
 
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> PhysicsConfig:
+        """A config from a mapping of fields; a ``preset`` key (``PRESETS``) gives the
+        values of the fields the mapping does not set."""
+        values = dict(values)
+        name = values.pop("preset", None)
+        if name is not None:
+            values = {**preset(name), **values}
         return from_dict(cls, values)
+
+
+#: The options that draw from the episode's generator: the camera's realism.
+REALISM_KEYS = (
+    "pixel_noise",
+    "light_jitter",
+    "light_tint",
+    "light_tilt",
+    "colour_jitter",
+    "texture_noise",
+    "camera_tilt",
+    "camera_offset",
+    "camera_shake",
+    "wheel_slip",
+)
+#: Named sets of realism options: ``clean`` renders the ideal scene; ``realistic`` the
+#: level a small robot's camera faces indoors (sensor noise of a cheap CMOS camera, a
+#: light ±25% in brightness and ±10% in colour, paints ±10%, a worn floor, a mount off
+#: by up to 0.3° and 5 mm, 0.1° of rocking and up to 10% traction loss).
+PRESETS: dict[str, dict[str, float]] = {
+    "clean": dict.fromkeys(REALISM_KEYS, 0.0),
+    "realistic": {
+        "pixel_noise": 6.0,
+        "light_jitter": 0.25,
+        "light_tint": 0.1,
+        "light_tilt": 0.3,
+        "colour_jitter": 0.1,
+        "texture_noise": 0.15,
+        "camera_tilt": 0.005,
+        "camera_offset": 0.005,
+        "camera_shake": 0.002,
+        "wheel_slip": 0.1,
+    },
+}
+
+
+def preset(name: str, level: float = 1.0) -> dict[str, float]:
+    """The realism options of preset ``name``, each multiplied by ``level`` (the sim2grid
+    sweep's noise level: 0 is ``clean``, 2 twice ``realistic``)."""
+    if name not in PRESETS:
+        raise ConfigError(f"preset={name!r} is unknown: expected one of {sorted(PRESETS)}")
+    if not (isinstance(level, int | float) and level >= 0):
+        raise ConfigError(f"level={level!r} is invalid: expected a number ≥ 0")
+    return {key: value * level for key, value in PRESETS[name].items()}
 
 
 def _check(ok: bool, key: str, value: object, expected: str) -> None:
@@ -125,7 +204,7 @@ def _check(ok: bool, key: str, value: object, expected: str) -> None:
         raise ConfigError(f"{key}={value!r} is invalid: expected {expected}")
 
 
-PHYSICS_KEYS = frozenset(PhysicsConfig.__dataclass_fields__)
+PHYSICS_KEYS = frozenset(PhysicsConfig.__dataclass_fields__) | {"preset"}
 
 
 def split_overrides(

@@ -107,8 +107,10 @@ def begin(
 def tick(
     qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray, ints: np.ndarray, floats: np.ndarray,
     bumped: np.ndarray, lim: np.ndarray, time: float, deadline: float, reach: float,
+    slip: np.ndarray,
 ) -> int:  # fmt: skip
-    """One control tick: every active robot's wheel speeds into ``ctrl``.
+    """One control tick: every active robot's wheel speeds into ``ctrl``, each scaled by
+    its traction this tick, ``slip`` (n, 2) (left, right; 1: no slip).
 
     Returns ``ALL_DONE`` (every controller settled; nothing written), ``OUT_OF_TIME``
     (``time`` reached ``deadline``: robots still moving get outcome TIMEOUT and stop;
@@ -153,6 +155,6 @@ def tick(
                 C.stop(floats[i, F_STATE : F_STATE + C.N_STATE])
         return OUT_OF_TIME
     for i in range(n):
-        ctrl[ints[i, I_LEFT]] = floats[i, F_LEFT]
-        ctrl[ints[i, I_RIGHT]] = floats[i, F_RIGHT]
+        ctrl[ints[i, I_LEFT]] = floats[i, F_LEFT] * slip[i, 0]
+        ctrl[ints[i, I_RIGHT]] = floats[i, F_RIGHT] * slip[i, 1]
     return GO_ON

@@ -162,7 +162,9 @@ def white_gains(image: np.ndarray, reference: np.ndarray) -> np.ndarray:
     hist = np.zeros(766, np.int64)
     for y in range(h):
         for x in range(w):
-            hist[np.int64(image[y, x, 0]) + np.int64(image[y, x, 1]) + np.int64(image[y, x, 2])] += 1
+            hist[
+                np.int64(image[y, x, 0]) + np.int64(image[y, x, 1]) + np.int64(image[y, x, 2])
+            ] += 1
     need = max(1, int(BRIGHT_FRACTION * h * w))
     threshold, count = 765, 0
     while threshold > 0 and count + hist[threshold] < need:

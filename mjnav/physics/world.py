@@ -125,6 +125,10 @@ class World:
         mujoco.mj_step(self.model, self.data, n)
         self.n_physics_steps += n
 
+    def forward(self) -> None:
+        """Recompute the derived quantities (poses, camera frames) after a model change."""
+        mujoco.mj_forward(self.model, self.data)
+
     def check_fault(self) -> str | None:
         """The first divergence since the last check, from MuJoCo's warning counters."""
         counts = [w.number for w in self._warnings]

@@ -28,19 +28,19 @@ class LockstepStats:
 
 
 def run_lockstep(
-    n_layouts: int, density: float, steps: int, size: int = 15, **physics
+    n_layouts: int, density: float, steps: int, size: int = 15, first_seed: int = 1, **physics
 ) -> LockstepStats:
     """Same layout, same random moves on both backends; count agreement.
 
-    Seeds 1, 2, ... each give a layout and a move sequence of up to ``steps`` steps
+    Seeds ``first_seed``, ``first_seed + 1``, ... each give a layout and a move sequence of up to ``steps`` steps
     (fewer when every robot reaches the goal); seeds are added until ``n_layouts``
     layouts and ``n_layouts × steps`` steps have run.
     """
     stats = LockstepStats()
     grid = mjnav.parallel_env("grid", size=size, density=density, max_steps=steps)
     phys = mjnav.parallel_env("mujoco", size=size, density=density, max_steps=steps, **physics)
-    seed = 0
-    while seed < n_layouts or stats.steps < n_layouts * steps:
+    seed = first_seed - 1
+    while seed - first_seed + 1 < n_layouts or stats.steps < n_layouts * steps:
         seed += 1
         grid.reset(seed=seed)
         obs, _ = phys.reset(seed=seed)

@@ -152,7 +152,7 @@ def test_pixel_noise_needs_a_generator_and_a_sane_value():
         mjnav.parallel_env("mujoco", light_tint=1.5)
     backend = MujocoBackend(NavConfig(size=(7, 7)), PhysicsConfig(pixel_noise=4.0))
     layout = generate_layout((7, 7), 0.1, 2, np.random.default_rng(0))
-    with pytest.raises(ValueError, match="needs a numpy Generator in reset"):
+    with pytest.raises(ValueError, match="pixel_noise need a numpy Generator in reset"):
         backend.reset(layout)
     backend.close()
 
