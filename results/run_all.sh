@@ -22,8 +22,11 @@ mjnav run learning_compare --quiet && copy learning_compare learning_compare
 mjnav run learning_target --set policy.encoder=flat --set policy.abstractor=none \
   --set train.minutes=10 --set train.eval_every=2000000 --out runs/learning_target_flat --quiet \
   && copy learning_target_flat learning_target_flat
-# The reduced runs of issue 4 (before the learning recipe of issue 9).
+# Issue 11: sim-to-grid transfer along a sweep of camera realism (the quickstart's
+# recipe; about 16 minutes), then the same policy fine-tuned in MuJoCo (about 10).
 mjnav run sim2grid --quiet && copy sim2grid sim2grid
+mjnav run sim2grid_finetune --quiet && copy sim2grid_finetune sim2grid_finetune
+# The reduced runs of issue 4 (before the learning recipe of issue 9).
 mjnav run paper_fig2_abstraction $R --episodes 200 && copy paper_fig2_abstraction paper_fig2_abstraction
 mjnav run paper_fig3_generalization $R --episodes 300 --out runs/paper_fig2_abstraction \
   && copy paper_fig2_abstraction paper_fig3_generalization

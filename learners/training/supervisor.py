@@ -101,6 +101,10 @@ def build(
         state.counters = Counters(**payload["counters"])
         state.counters.generation += 1  # resumed workers draw fresh streams
         torch.set_rng_state(payload["rng"]["torch"])
+    elif cfg.init_from is not None:
+        source = Path(cfg.init_from)
+        source = source / "checkpoint.pt" if source.is_dir() else source
+        models.load_state_dict(load_checkpoint(source, spec.to_dict())["models"])
     return state
 
 

@@ -30,6 +30,7 @@ from learners.training.config import TrainSpec
 from mjnav.envs.registry import BACKENDS
 from mjnav.envs.vector import make_batch_env
 from mjnav.experiments.scenario import find_scenario, load_scenario
+from mjnav.physics.config import PRESETS
 from mjnav.world.config import NavConfig
 
 PAPER_ENV = {"size": 15, "density": 0.15, "n_agents": 2, "view": 7, "max_steps": 1024}
@@ -60,11 +61,13 @@ def cases() -> list[Case]:
     return out
 
 
-def loop_rate(case: Case, seconds: float, backend: str) -> tuple[float, int]:
+def loop_rate(case: Case, seconds: float, backend: str, physics: dict | None = None
+              ) -> tuple[float, int]:  # fmt: skip
     """Agent-steps/s of the whole training loop and the worker count."""
     train_table = {**case.train, "minutes": seconds / 60.0, "total_steps": 10**9,
                    "eval_every": 10**9, "eval_episodes": 1, "checkpoint_every_s": 1e9}  # fmt: skip
-    spec = TrainSpec.build(NavConfig.from_dict(case.env), case.policy, train_table, backend)
+    spec = TrainSpec.build(NavConfig.from_dict(case.env), case.policy, train_table, backend,
+                           physics)  # fmt: skip
     marks: list[tuple[float, int]] = []
 
     def on_update(sup: Any) -> None:
@@ -82,11 +85,11 @@ def loop_rate(case: Case, seconds: float, backend: str) -> tuple[float, int]:
     return (s1 - s0) * spec.env.n_agents / max(t1 - t0, 1e-9), spec.a3c.workers
 
 
-def env_rate(case: Case, seconds: float, backend: str) -> float:
+def env_rate(case: Case, seconds: float, backend: str, physics: dict | None = None) -> float:
     """Agent-steps/s of the batch env alone (random moves and bits, one process)."""
     config = NavConfig.from_dict(case.env)
     copies = case.train.get("envs_per_worker", 32)
-    env = make_batch_env(config, copies, backend)
+    env = make_batch_env(config, copies, backend, physics)
     env.reset(0)
     rng = np.random.default_rng(0)
     bits = config.comm_bits
@@ -125,17 +128,23 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seconds", type=float, default=30.0, help="training time per policy")
     parser.add_argument("--backend", choices=tuple(BACKENDS), default="grid")
     parser.add_argument("--only", help="run only the cases whose name contains this text")
+    parser.add_argument("--preset", choices=tuple(PRESETS),
+                        help="MuJoCo only: the camera-realism preset of the physics backend")  # fmt: skip
     args = parser.parse_args(argv)
+    if args.preset and args.backend != "mujoco":
+        parser.error(f"--preset needs --backend mujoco, got --backend {args.backend}")
+    physics = {"preset": args.preset} if args.preset else None
     threads = torch.get_num_threads()
-    print(f"training throughput, {args.backend} backend, {args.seconds:.0f} s of training per "
+    where = args.backend + (f" ({args.preset} preset)" if args.preset else "")
+    print(f"training throughput, {where} backend, {args.seconds:.0f} s of training per "
           f"policy; env and forward rates on one process / one thread")  # fmt: skip
     print(f"{'policy':<34} {'workers':>7} {'train loop':>12} {'env only':>12} {'forward only':>13}")
     for case in cases():
         if args.only and args.only not in case.name:
             continue
-        rate, workers = loop_rate(case, args.seconds, args.backend)
+        rate, workers = loop_rate(case, args.seconds, args.backend, physics)
         torch.set_num_threads(1)
-        env = env_rate(case, min(3.0, args.seconds), args.backend)
+        env = env_rate(case, min(3.0, args.seconds), args.backend, physics)
         forward = forward_rate(case, min(3.0, args.seconds))
         torch.set_num_threads(threads)
         print(f"{case.name:<34} {workers:>7} {rate:>12,.0f} {env:>12,.0f} {forward:>13,.0f}",

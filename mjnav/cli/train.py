@@ -75,7 +75,9 @@ def run(args: argparse.Namespace) -> int:
         if not args.minutes > 0:
             raise UserError(f"--minutes must be positive, got {args.minutes}")
         tables["train"]["minutes"] = args.minutes
-    spec = train_spec(tables, seed=seed, backend=args.backend or scenario.header.backend)
+    backend = args.backend or scenario.header.backend
+    physics = scenario.header.physics if backend == "mujoco" else None
+    spec = train_spec(tables, seed=seed, backend=backend, physics=physics)
     out = Path(args.out or Path("runs") / scenario.name / variant.name / f"seed_{seed}")
     trainer = args.trainer or scenario.header.trainer
     row = run_training(spec, out, args.quiet, trainer, ray_options(args, trainer))

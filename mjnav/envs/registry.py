@@ -66,7 +66,7 @@ def parallel_env(
 
         fields = () if physics is None else physics.__dataclass_fields__
         # A preset given here replaces the realism options of ``physics``.
-        drop = REALISM_KEYS if "preset" in phys_keys else ()
+        drop = REALISM_KEYS if "preset" in phys_keys else ()  # (with its preset_level)
         pbase = {k: getattr(physics, k) for k in fields if k not in drop}
         pcfg = PhysicsConfig.from_dict({**pbase, **phys_keys})
         env = CoopNavEnv(cfg, MujocoBackend(cfg, pcfg), render_mode=render_mode)

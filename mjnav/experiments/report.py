@@ -221,6 +221,9 @@ def write_report(
             lines += ["", f"![{name}](plots/{png.name})"]
         lines.append("")
     lines += transfer_table(evals)
+    from mjnav.experiments.sweep import sweep_section
+
+    lines += sweep_section(evals, run_dir)
     lines += videos_section(run_dir)
     if extra:
         lines += [extra.strip(), ""]
@@ -320,8 +323,12 @@ def _eval_table(per_variant: dict[str, dict[int, dict]]) -> list[str]:
 
 def transfer_table(evals: dict[str, dict[str, dict[int, dict[str, Any]]]]) -> list[str]:
     """Grid and MuJoCo evaluations of the same policies side by side, with the gap."""
+    from mjnav.experiments.sweep import is_sweep
+
     grid = [n for n, pv in evals.items() if _backend(pv) == "grid"]
-    physics = [n for n, pv in evals.items() if _backend(pv) == "mujoco"]
+    # The realism sweep's levels have their own section (mjnav.experiments.sweep).
+    physics = [n for n, pv in evals.items() if _backend(pv) == "mujoco" and not is_sweep(
+        next(iter(next(iter(pv.values())).values())))]  # fmt: skip
     if not grid or not physics:
         return []
     base = grid[0]

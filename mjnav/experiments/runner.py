@@ -91,7 +91,8 @@ def train_phase(scenario, variant, seed, out, budget, log, quiet) -> None:
                 tables["train"].get("eval_episodes", budget.episodes), budget.episodes
             ),
         }
-    spec = train_spec(tables, seed=seed, backend=scenario.header.backend)
+    spec = train_spec(tables, seed=seed, backend=scenario.header.backend,
+                      physics=scenario.header.physics)  # fmt: skip
     resumed = (directory / "checkpoint.pt").exists()
     log(
         f"[train] {variant.name} seed {seed}: {'resuming' if resumed else 'starting'} "

@@ -54,6 +54,9 @@ class Header:
     """Training seeds of every variant."""
     backend: str = "grid"
     """Env backend the policies train on."""
+    physics: dict[str, Any] = field(default_factory=dict)
+    """MuJoCo backend options of training (``backend = "mujoco"`` only), e.g.
+    ``{ preset = "realistic" }``."""
     trainer: str = "local"
     """Training engine: ``local`` (torch.multiprocessing) or ``ray``."""
 
@@ -261,7 +264,7 @@ def validate_scenario(scenario: Scenario) -> None:
     for variant in scenario.variants:
         merged = scenario.variant_config(variant)
         try:
-            train_spec(merged, seed=h.seeds[0], backend=h.backend)
+            train_spec(merged, seed=h.seeds[0], backend=h.backend, physics=h.physics)
         except ConfigError as exc:
             raise ConfigError(f"{where}: variant {variant.name!r}: {exc}") from None
         for spec in scenario.evals:
@@ -296,4 +299,4 @@ def _check_backend(backend: str, physics: Mapping[str, Any]) -> None:
             raise ConfigError(f"physics options {sorted(physics)} need backend='mujoco'")
         from mjnav.physics.config import PhysicsConfig
 
-        from_dict(PhysicsConfig, physics)
+        PhysicsConfig.from_dict(physics)

@@ -27,6 +27,9 @@ _OFF_FLAGS = (
 #: against 0.7–1.2 ms, with the same pixels (tests/physics/test_perception.py).
 #: The overview and first-person renderers keep the model's own settings.
 EGO_TESSELLATION = (1, 8, 4)
+#: Scene slots beyond two per model geom (MuJoCo warns, mjWARN_VGEOMFULL, when a scene
+#: overflows; ``World.check_fault`` does not count that warning).
+SCENE_SPARE_GEOMS = 100
 
 
 class Cameras:
@@ -55,7 +58,10 @@ class Cameras:
             if coarse:
                 quality.numquads, quality.numslices, quality.numstacks = EGO_TESSELLATION
             try:
-                renderer = mujoco.Renderer(self.world.model, height, width)
+                # The scene holds every geom of the model once (no decorations are on);
+                # Renderer's default of 10,000 slots costs ~20 ms to allocate per episode.
+                max_geom = 2 * self.world.model.ngeom + SCENE_SPARE_GEOMS
+                renderer = mujoco.Renderer(self.world.model, height, width, max_geom=max_geom)
             finally:
                 quality.numquads, quality.numslices, quality.numstacks = saved
             for flag in _OFF_FLAGS:

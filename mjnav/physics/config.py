@@ -147,12 +147,20 @@ class PhysicsConfig:
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> PhysicsConfig:
         """A config from a mapping of fields; a ``preset`` key (``PRESETS``) gives the
-        values of the fields the mapping does not set."""
+        values of the fields the mapping does not set, scaled by ``preset_level``
+        (default 1; see ``preset``)."""
         values = dict(values)
         name = values.pop("preset", None)
-        if name is not None:
-            values = {**preset(name), **values}
-        return from_dict(cls, values)
+        level = values.pop("preset_level", None)
+        if level is not None and name is None:
+            raise ConfigError(f"preset_level={level!r} needs a preset (one of {sorted(PRESETS)})")
+        if name is None:
+            return from_dict(cls, values)
+        level = 1.0 if level is None else level
+        try:
+            return from_dict(cls, {**preset(name, level), **values})
+        except ConfigError as error:
+            raise ConfigError(f"preset {name!r} at level {level}: {error}") from None
 
 
 #: The options that draw from the episode's generator: the camera's realism.
@@ -194,7 +202,7 @@ def preset(name: str, level: float = 1.0) -> dict[str, float]:
     sweep's noise level: 0 is ``clean``, 2 twice ``realistic``)."""
     if name not in PRESETS:
         raise ConfigError(f"preset={name!r} is unknown: expected one of {sorted(PRESETS)}")
-    if not (isinstance(level, int | float) and level >= 0):
+    if isinstance(level, bool) or not (isinstance(level, int | float) and level >= 0):
         raise ConfigError(f"level={level!r} is invalid: expected a number ≥ 0")
     return {key: value * level for key, value in PRESETS[name].items()}
 
@@ -204,7 +212,7 @@ def _check(ok: bool, key: str, value: object, expected: str) -> None:
         raise ConfigError(f"{key}={value!r} is invalid: expected {expected}")
 
 
-PHYSICS_KEYS = frozenset(PhysicsConfig.__dataclass_fields__) | {"preset"}
+PHYSICS_KEYS = frozenset(PhysicsConfig.__dataclass_fields__) | {"preset", "preset_level"}
 
 
 def split_overrides(

@@ -58,3 +58,38 @@ def test_run_loop_counts_evaluates_when_due_and_finishes_with_a_checkpoint(tmp_p
     row = loop.finish()
     assert row["step"] == 120 and (tmp_path / "checkpoint.pt").exists()
     assert not loop.out_of_time()
+
+
+def test_init_from_starts_a_fresh_run_from_another_runs_policies(tmp_path):
+    import torch
+
+    from learners.training.checkpoint import CheckpointError
+    from learners.training.supervisor import save
+
+    source = build(spec(seed=1), tmp_path / "source")
+    with torch.no_grad():
+        for p in source.models.parameters():
+            p.add_(1.0)
+    source.counters.step = 500
+    save(source)
+    tuned = build(spec(seed=2, init_from=str(tmp_path / "source")), tmp_path / "tuned")
+    for a, b in zip(source.models.parameters(), tuned.models.parameters(), strict=True):
+        assert torch.equal(a, b)
+    assert tuned.counters.step == 0  # counters and optimizer start fresh
+    assert not tuned.optimizer.state_dict()["state"] or all(
+        float(s["step"]) == 0 for s in tuned.optimizer.state_dict()["state"].values()
+    )
+    fresh = build(spec(seed=2), tmp_path / "fresh")
+    assert not all(torch.equal(a, b) for a, b in zip(fresh.models.parameters(),
+                                                     tuned.models.parameters(), strict=True))  # fmt: skip
+    # Once the run has a checkpoint of its own, it resumes from that, not from init_from.
+    tuned.counters.step = 7
+    save(tuned)
+    assert build(spec(seed=2, init_from=str(tmp_path / "source")), tmp_path / "tuned"
+                 ).counters.step == 7  # fmt: skip
+    with pytest.raises(CheckpointError, match="does not exist"):
+        build(spec(init_from=str(tmp_path / "nowhere")), tmp_path / "other")
+    wider = TrainSpec.build(ENV, {"encoder": "flat", "abstractor": "none", "hidden": 16,
+                                  "core": "none"}, {"init_from": str(tmp_path / "source")})  # fmt: skip
+    with pytest.raises(CheckpointError, match="incompatible config"):
+        build(wider, tmp_path / "wider")
