@@ -28,15 +28,20 @@ from mjnav.world.tiles import Tile
 GOAL_HUE = (45, 85)
 #: Saturation (0..255) above which a pixel is paint (goal or robot), not floor or wall.
 MIN_PAINT_SATURATION = 100
-MIN_PAINT_VALUE = 50
+#: Value (0..255, after white balance) paint needs: the paints are 130 (a robot's trim)
+#: to 255 bright, a wall at most ~80 even when its own paint drifts; below this a
+#: colourful pixel is a tinted wall, not a robot.
+MIN_PAINT_VALUE = 100
 #: Colourfulness (max − min of R, G, B, 0..255) a pixel needs to be paint. The paints
 #: have 130 (goal) to 190 (robots) under the clean light; the floor 5, a wall 10.
 MIN_PAINT_CHROMA = 40
 #: Value (0..255) below which an unsaturated pixel is wall.
 MAX_WALL_VALUE = 110
-#: Fractions of a tile's outer window that make it GOAL or AGENT.
-GOAL_FRACTION = 0.15
-AGENT_FRACTION = 0.15
+#: Fractions of a tile's outer window that make it GOAL or AGENT: about half of what the
+#: object covers when it is there (the goal pad ~100% of the window, a settled robot's
+#: disc ~44%), so a few noisy pixels of a dim, amplified image do not make one.
+GOAL_FRACTION = 0.4
+AGENT_FRACTION = 0.25
 #: Fraction of a tile's inner window that makes it WALL.
 WALL_FRACTION = 0.5
 #: White balance: the fraction of brightest pixels (by R + G + B) taken as the floor.
