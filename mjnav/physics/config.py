@@ -197,14 +197,31 @@ PRESETS: dict[str, dict[str, float]] = {
 }
 
 
+#: The most a scaled preset sets each option to (``preset``): the options' own limits,
+#: or just below them where the limit is open (a light scaled by 1 ± 0.95 at most).
+PRESET_LIMITS = {
+    "pixel_noise": 64.0,
+    "light_jitter": 0.95,
+    "light_tint": 0.95,
+    "light_tilt": 1.0,
+    "colour_jitter": 0.5,
+    "texture_noise": 0.9,
+    "camera_tilt": 0.1,
+    "camera_offset": 0.04,
+    "camera_shake": 0.1,
+    "wheel_slip": 0.5,
+}
+
+
 def preset(name: str, level: float = 1.0) -> dict[str, float]:
     """The realism options of preset ``name``, each multiplied by ``level`` (the sim2grid
-    sweep's noise level: 0 is ``clean``, 2 twice ``realistic``)."""
+    sweep's noise level: 0 is ``clean``, 2 twice ``realistic``) and capped at
+    ``PRESET_LIMITS`` (at level 4, ``realistic``'s light tilt of 1.2 rad becomes 1.0)."""
     if name not in PRESETS:
         raise ConfigError(f"preset={name!r} is unknown: expected one of {sorted(PRESETS)}")
     if isinstance(level, bool) or not (isinstance(level, int | float) and level >= 0):
         raise ConfigError(f"level={level!r} is invalid: expected a number ≥ 0")
-    return {key: value * level for key, value in PRESETS[name].items()}
+    return {key: min(value * level, PRESET_LIMITS[key]) for key, value in PRESETS[name].items()}
 
 
 def _check(ok: bool, key: str, value: object, expected: str) -> None:

@@ -28,24 +28,27 @@ from mjnav.world.tiles import Tile
 GOAL_HUE = (45, 85)
 #: Saturation (0..255) above which a pixel is paint (goal or robot), not floor or wall.
 MIN_PAINT_SATURATION = 100
-#: Value (0..255, after white balance) paint needs: the paints are 130 (a robot's trim)
-#: to 255 bright, a wall at most ~80 even when its own paint drifts; below this a
-#: colourful pixel is a tinted wall, not a robot.
-MIN_PAINT_VALUE = 100
+#: Value (0..255, after white balance) paint needs: a robot's body and the goal pad are
+#: 190 to 255 bright, a wall ~50, up to ~110 in a blue-grey paint under a warm light;
+#: below this a colourful pixel is a tinted wall, not a robot (a robot's dark trim,
+#: 130, may drop out: the body carries the vote).
+MIN_PAINT_VALUE = 130
 #: Colourfulness (max − min of R, G, B, 0..255) a pixel needs to be paint. The paints
 #: have 130 (goal) to 190 (robots) under the clean light; the floor 5, a wall 10.
 MIN_PAINT_CHROMA = 40
 #: Value (0..255) below which an unsaturated pixel is wall.
 MAX_WALL_VALUE = 110
-#: Fractions of a tile's outer window that make it GOAL or AGENT: about half of what the
-#: object covers when it is there (the goal pad ~100% of the window, a settled robot's
-#: disc ~44%), so a few noisy pixels of a dim, amplified image do not make one.
-GOAL_FRACTION = 0.4
+#: Fractions of a tile's outer window that make it GOAL or AGENT: a settled robot's disc
+#: covers ~44% of the window, the goal pad ~100%, or ~55% with a robot parked on it;
+#: a quarter keeps a few noisy pixels of a dim, amplified image from making one.
+GOAL_FRACTION = 0.25
 AGENT_FRACTION = 0.25
 #: Fraction of a tile's inner window that makes it WALL.
 WALL_FRACTION = 0.5
 #: White balance: the fraction of brightest pixels (by R + G + B) taken as the floor.
 BRIGHT_FRACTION = 0.1
+#: White balance reads every this-many-th row and column.
+GAIN_STRIDE = 2
 #: The colour the floor is balanced to (the clean scene's floor, as rendered), and the
 #: limits of a channel's gain.
 REFERENCE_RGB = (235, 235, 229)
@@ -162,23 +165,25 @@ REFERENCE_RGB_ARRAY = np.array(REFERENCE_RGB, np.int64)
 def white_gains(image: np.ndarray, reference: np.ndarray) -> np.ndarray:
     """Fixed-point gains (int64 (3,), ``GAIN_ONE`` = 1.0) that map the mean colour of the
     brightest ``BRIGHT_FRACTION`` of the pixels to ``reference``, each clipped to
-    [``MIN_GAIN``, ``MAX_GAIN``]."""
+    [``MIN_GAIN``, ``MAX_GAIN``]. Every ``GAIN_STRIDE``-th row and column is read: the
+    floor's colour does not need every pixel."""
     h, w = image.shape[0], image.shape[1]
     hist = np.zeros(766, np.int64)
-    for y in range(h):
-        for x in range(w):
-            hist[
-                np.int64(image[y, x, 0]) + np.int64(image[y, x, 1]) + np.int64(image[y, x, 2])
-            ] += 1
-    need = max(1, int(BRIGHT_FRACTION * h * w))
+    n_seen = 0
+    for y in range(0, h, GAIN_STRIDE):
+        for x in range(0, w, GAIN_STRIDE):
+            r, g, b = np.int64(image[y, x, 0]), np.int64(image[y, x, 1]), np.int64(image[y, x, 2])
+            hist[r + g + b] += 1
+            n_seen += 1
+    need = max(1, int(BRIGHT_FRACTION * n_seen))
     threshold, count = 765, 0
     while threshold > 0 and count + hist[threshold] < need:
         count += hist[threshold]
         threshold -= 1
     sums = np.zeros(3, np.int64)
     n = 0
-    for y in range(h):
-        for x in range(w):
+    for y in range(0, h, GAIN_STRIDE):
+        for x in range(0, w, GAIN_STRIDE):
             r, g, b = np.int64(image[y, x, 0]), np.int64(image[y, x, 1]), np.int64(image[y, x, 2])
             if r + g + b >= threshold:
                 sums[0] += r

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import mjnav
-from mjnav.physics.config import PRESETS, REALISM_KEYS, PhysicsConfig, preset
+from mjnav.physics.config import PRESET_LIMITS, PRESETS, REALISM_KEYS, PhysicsConfig, preset
 from mjnav.physics.perception import segment_tiles, white_balance
 from mjnav.world.config import ConfigError
 from mjnav.world.tiles import Tile
@@ -57,6 +57,10 @@ def test_explicit_options_override_the_preset_and_a_level_scales_it():
     assert cfg.pixel_noise == 2.0 and cfg.light_jitter == PRESETS["realistic"]["light_jitter"]
     assert preset("realistic", 2.0)["camera_tilt"] == 2 * PRESETS["realistic"]["camera_tilt"]
     assert all(v == 0 for v in preset("realistic", 0.0).values())
+    # Past an option's limit a level keeps it at its cap, so any level builds a config.
+    capped = PhysicsConfig.from_dict({"preset": "realistic", "preset_level": 50})
+    assert capped.light_jitter == PRESET_LIMITS["light_jitter"] < 1
+    assert capped.pixel_noise == PRESET_LIMITS["pixel_noise"]
     env = mjnav.parallel_env("mujoco", preset="realistic", wheel_slip=0.0)
     assert env.backend.config.wheel_slip == 0.0 and env.backend.config.texture_noise > 0
     # A preset given beside a full config replaces that config's realism options.
