@@ -96,7 +96,6 @@ class MujocoBackend:
         self._plan = np.zeros((w.n_robots, 7), np.int64)  # drive.begin's input
         self._arrays = drive.DriveArrays.allocate(w.qpos_adr, w.qvel_adr, w.left_act,
                                                   w.right_act, w.origins)  # fmt: skip
-        self._slip = np.ones((w.n_robots, 2))  # each wheel's traction this tick
         self._tiles = None
         self.last_images = None
         starts = list(layout.starts)
@@ -186,7 +185,8 @@ class MujocoBackend:
             return self.true_tiles(positions)
         view = self.nav.view
         smooth = self.config.pixel_noise > 0  # a noisy camera's images are denoised first
-        return [segment_tiles(image, view, smooth) for image in self.last_images or []]
+        balance = self.config.varies_scene  # the clean scene's gains are exactly 1
+        return [segment_tiles(image, view, smooth, balance) for image in self.last_images or []]
 
     def _drive(
         self, positions: list[Cell], plan: P.MovePlan, arrived: list[bool]
@@ -207,18 +207,19 @@ class MujocoBackend:
         deadline = world.time + self.config.move_time_budget
         # Bound once: this loop runs ~35 times a decision step, and it is the env's own time.
         every, reach, callback = self.config.control_every, self._reach, self.frame_callback
-        ints, floats, slip = d.ints, d.floats, self._slip
+        ints, floats = d.ints, d.floats
         tick, bumped, step, go_on = drive.tick, world.bumped_mask, world.step, drive.GO_ON
         slipping = self.config.wheel_slip > 0
         if slipping:
             assert self._rng is not None
-            low, draw = 1.0 - self.config.wheel_slip, self._rng.uniform
-            slip[:] = draw(low, 1.0, slip.shape)
+            low, draw, n = 1.0 - self.config.wheel_slip, self._rng.uniform, world.n_robots
+            slip = floats[:, drive.F_SLIP_LEFT : drive.F_SLIP_RIGHT + 1]  # a view
+            slip[:] = draw(low, 1.0, (n, 2))
         while tick(qpos, qvel, ctrl, ints, floats, bumped(), lim, data.time, deadline,
-                   reach, slip) == go_on:  # fmt: skip
+                   reach) == go_on:  # fmt: skip
             step(every)
             if slipping:
-                slip[:] = draw(low, 1.0, slip.shape)
+                slip[:] = draw(low, 1.0, (n, 2))
             if callback is not None:
                 callback(self)
         # Checked once per decision step, not per physics call: a diverged state has been

@@ -140,6 +140,12 @@ class PhysicsConfig:
         return any(getattr(self, k) > 0 for k in REALISM_KEYS)
 
     @property
+    def varies_scene(self) -> bool:
+        """The light or the paints differ from the clean scene's (the segmenter then
+        white-balances each image; on the clean scene that is the identity)."""
+        return any(getattr(self, k) > 0 for k in SCENE_KEYS)
+
+    @property
     def control_dt(self) -> float:
         """Seconds between controller updates."""
         return self.timestep * self.control_every
@@ -176,6 +182,8 @@ REALISM_KEYS = (
     "camera_shake",
     "wheel_slip",
 )
+#: The options that change the light or the paints the cameras see.
+SCENE_KEYS = ("light_jitter", "light_tint", "light_tilt", "colour_jitter", "texture_noise")
 #: Named sets of realism options: ``clean`` renders the ideal scene; ``realistic`` the
 #: level a small robot's camera faces indoors (sensor noise of a cheap CMOS camera, a
 #: light ±25% in brightness and ±10% in colour, paints ±10%, a worn floor, a mount off

@@ -32,7 +32,8 @@ F_HOME_X, F_HOME_Y = 2, 3  # the robot's own cell centre (where it returns to)
 F_CELL_X, F_CELL_Y = 4, 5  # the centre of the cell it enters
 F_STATE = 6  # the controller's state row: F_STATE .. F_STATE + N_STATE
 F_LEFT, F_RIGHT = F_STATE + C.N_STATE, F_STATE + C.N_STATE + 1  # last wheel commands
-N_FLOATS = F_RIGHT + 1
+F_SLIP_LEFT, F_SLIP_RIGHT = F_RIGHT + 1, F_RIGHT + 2  # each wheel's traction this tick
+N_FLOATS = F_SLIP_RIGHT + 1
 #: What ``tick`` returns.
 GO_ON, ALL_DONE, OUT_OF_TIME = 0, 1, 2
 
@@ -62,6 +63,7 @@ class DriveArrays:
         floats = np.zeros((n, N_FLOATS))
         floats[:, [F_X0, F_Y0]] = origins
         floats[:, F_STATE + C.S_DIRECTION] = 1.0
+        floats[:, [F_SLIP_LEFT, F_SLIP_RIGHT]] = 1.0  # no slip
         return cls(ints, floats)
 
 
@@ -107,10 +109,9 @@ def begin(
 def tick(
     qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray, ints: np.ndarray, floats: np.ndarray,
     bumped: np.ndarray, lim: np.ndarray, time: float, deadline: float, reach: float,
-    slip: np.ndarray,
 ) -> int:  # fmt: skip
     """One control tick: every active robot's wheel speeds into ``ctrl``, each scaled by
-    its traction this tick, ``slip`` (n, 2) (left, right; 1: no slip).
+    its traction this tick (columns ``F_SLIP_*``; 1: no slip).
 
     Returns ``ALL_DONE`` (every controller settled; nothing written), ``OUT_OF_TIME``
     (``time`` reached ``deadline``: robots still moving get outcome TIMEOUT and stop;
@@ -155,6 +156,6 @@ def tick(
                 C.stop(floats[i, F_STATE : F_STATE + C.N_STATE])
         return OUT_OF_TIME
     for i in range(n):
-        ctrl[ints[i, I_LEFT]] = floats[i, F_LEFT] * slip[i, 0]
-        ctrl[ints[i, I_RIGHT]] = floats[i, F_RIGHT] * slip[i, 1]
+        ctrl[ints[i, I_LEFT]] = floats[i, F_LEFT] * floats[i, F_SLIP_LEFT]
+        ctrl[ints[i, I_RIGHT]] = floats[i, F_RIGHT] * floats[i, F_SLIP_RIGHT]
     return GO_ON

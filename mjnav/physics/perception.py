@@ -100,7 +100,9 @@ def add_pixel_noise(image: np.ndarray, std: float, rng: np.random.Generator) -> 
     return np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
 
 
-def segment_tiles(image: np.ndarray, view: int, smooth: bool = False) -> np.ndarray:
+def segment_tiles(
+    image: np.ndarray, view: int, smooth: bool = False, balance: bool = True
+) -> np.ndarray:
     """The int8 (view, view) tile classes seen in an egocentric RGB image.
 
     Args:
@@ -110,6 +112,9 @@ def segment_tiles(image: np.ndarray, view: int, smooth: bool = False) -> np.ndar
         smooth: average every pixel with its 3×3 neighbourhood first (``cv2.blur``), for
             a noisy camera: it divides the noise's deviation by 3 (with pixel noise of
             deviation 8, 90.2% of the tiles right without it, 100% with it).
+        balance: white-balance and expose the image on its floor first (``white_gains``);
+            False reads it as it is, for a scene whose light and paints are the clean
+            ones (the gains of a clean image are exactly 1: tests check it).
     """
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
         raise ValueError(
@@ -124,7 +129,7 @@ def segment_tiles(image: np.ndarray, view: int, smooth: bool = False) -> np.ndar
     if smooth:
         image = cv2.blur(image, (3, 3))
     image = np.ascontiguousarray(image)
-    gains = white_gains(image, REFERENCE_RGB_ARRAY)
+    gains = white_gains(image, REFERENCE_RGB_ARRAY) if balance else UNIT_GAINS
     outer = max(1, ppt // 8)
     inner = ppt // 4
     n_ring = (ppt - 2 * outer) ** 2
@@ -159,6 +164,7 @@ def _label(r: int, g: int, b: int, sdiv: np.ndarray, hdiv: np.ndarray) -> int:
 
 
 REFERENCE_RGB_ARRAY = np.array(REFERENCE_RGB, np.int64)
+UNIT_GAINS = np.full(3, GAIN_ONE, np.int64)
 
 
 @njit(cache=True, nogil=True)
@@ -222,6 +228,7 @@ def _vote(
     the inner one, else FLOOR."""
     half = GAIN_ONE // 2
     gr, gg, gb = gains[0], gains[1], gains[2]
+    scale = gr != GAIN_ONE or gg != GAIN_ONE or gb != GAIN_ONE
     for ti in range(view):
         for tj in range(view):
             goal = agent = wall = 0
@@ -229,9 +236,13 @@ def _vote(
                 in_core_row = inner <= y < ppt - inner
                 for x in range(outer, ppt - outer):
                     py, px = ti * ppt + y, tj * ppt + x
-                    r = min((np.int64(image[py, px, 0]) * gr + half) >> GAIN_SHIFT, 255)
-                    g = min((np.int64(image[py, px, 1]) * gg + half) >> GAIN_SHIFT, 255)
-                    b = min((np.int64(image[py, px, 2]) * gb + half) >> GAIN_SHIFT, 255)
+                    r = np.int64(image[py, px, 0])
+                    g = np.int64(image[py, px, 1])
+                    b = np.int64(image[py, px, 2])
+                    if scale:
+                        r = min((r * gr + half) >> GAIN_SHIFT, 255)
+                        g = min((g * gg + half) >> GAIN_SHIFT, 255)
+                        b = min((b * gb + half) >> GAIN_SHIFT, 255)
                     label = _label(r, g, b, sdiv, hdiv)
                     if label == TILE_GOAL:
                         goal += 1

@@ -152,3 +152,31 @@ def test_the_lockstep_holds_under_wheel_slip():
 
     stats = run_lockstep(8, 0.2, steps=80, size=13, first_seed=300, wheel_slip=0.3)
     assert stats.agreement >= 0.995, stats.mismatches[:3]
+
+
+def test_white_balance_is_the_identity_on_the_clean_scene():
+    """The backend skips the balance when nothing varies the scene: that must be exact."""
+    from mjnav.physics import perception as P
+
+    for size, seed in ((7, 0), (9, 3), (15, 11)):
+        env = mjnav.parallel_env("mujoco", size=size, return_image=True, pixel_noise=6.0)
+        obs, _ = env.reset(seed=seed)
+        assert not env.backend.config.varies_scene
+        rng = np.random.default_rng(seed)
+        for _ in range(5):
+            for o in obs.values():
+                clean = env.backend.cameras.ego(0)
+                np.testing.assert_array_equal(
+                    P.white_gains(clean, P.REFERENCE_RGB_ARRAY), P.UNIT_GAINS
+                )
+                noisy = o["image"]
+                np.testing.assert_array_equal(P.segment_tiles(noisy, 7, True, False),
+                                              P.segment_tiles(noisy, 7, True, True))  # fmt: skip
+            obs, *_ = env.step({a: int(rng.integers(4)) for a in env.agents})
+            if not env.agents:
+                break
+        env.close()
+    assert (
+        PhysicsConfig(light_tint=0.1).varies_scene
+        and not PhysicsConfig(wheel_slip=0.2).varies_scene
+    )
