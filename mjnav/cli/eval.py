@@ -11,7 +11,7 @@ from tqdm import tqdm
 import mjnav
 from learners.evaluation.baselines import BASELINES
 from mjnav.envs.registry import BACKENDS
-from mjnav.physics.config import PERCEPTION_MODES
+from mjnav.physics.config import PERCEPTION_MODES, PRESETS
 from mjnav.world.errors import UserError
 
 NAME = "eval"
@@ -36,6 +36,38 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
         choices=PERCEPTION_MODES,
         help="MuJoCo backend: tiles from the camera (default) or ground truth",
     )
+    add_realism_arguments(parser)
+
+
+def add_realism_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--preset`` and ``--preset-level``: the camera realism of the MuJoCo backend."""
+    parser.add_argument(
+        "--preset",
+        choices=tuple(PRESETS),
+        help="MuJoCo backend: camera and drive realism (mjnav.physics.config.PRESETS; "
+        "default: clean)",
+    )
+    parser.add_argument(
+        "--preset-level",
+        type=float,
+        metavar="L",
+        help="scale every option of --preset by L (default: 1)",
+    )
+
+
+def realism_overrides(args: argparse.Namespace, backend: str) -> dict[str, Any]:
+    """The ``preset`` and ``preset_level`` physics keys the command line asks for."""
+    if args.preset is None:
+        if args.preset_level is not None:
+            raise UserError("--preset-level needs --preset")
+        return {}
+    if backend != "mujoco":
+        raise UserError("--preset applies to --backend mujoco only")
+    if args.preset_level is None:
+        return {"preset": args.preset}
+    if not args.preset_level >= 0:
+        raise UserError(f"--preset-level must be ≥ 0, got {args.preset_level}")
+    return {"preset": args.preset, "preset_level": args.preset_level}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -65,11 +97,12 @@ def env_overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def physics_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    realism = realism_overrides(args, args.backend)
     if args.perception is None:
-        return {}
+        return realism
     if args.backend != "mujoco":
         raise UserError("--perception applies to --backend mujoco only")
-    return {"perception": args.perception}
+    return {"perception": args.perception, **realism}
 
 
 def build_env(args: argparse.Namespace) -> Any:

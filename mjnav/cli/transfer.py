@@ -10,12 +10,14 @@ from typing import Any
 from tqdm import tqdm
 
 import mjnav
+from mjnav.cli.eval import add_realism_arguments, realism_overrides
 from mjnav.world.errors import UserError
 
 NAME = "transfer"
 HELP = (
     "Evaluate a trained run on the grid and in MuJoCo with camera and oracle perception: "
-    "success, SPL, reward, timeout, perception accuracy, rule agreement, and the gaps."
+    "success, SPL, reward, timeout, perception accuracy, rule agreement, and the gaps "
+    "(--preset sets the camera's realism)."
 )
 
 SETTINGS = (("grid", "grid", {}), ("mujoco_camera", "mujoco", {"perception": "camera"}),
@@ -39,6 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="most likely moves, messages and abstractions, not sampled",
     )
     parser.add_argument("--json", metavar="PATH", help="write every setting's metrics as JSON")
+    add_realism_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -52,8 +55,11 @@ def run(args: argparse.Namespace) -> int:
     spec, _ = load_trained(args.run)
     overrides = {k: v for k, v in (("density", args.density), ("size", args.size)) if v is not None}
     config = NavConfig.from_dict({**as_dict(spec.env), **overrides})
+    realism = realism_overrides(args, "mujoco")
+    # The camera setting carries the realism; oracle tiles do not see the camera.
+    settings = [(n, b, {**p, **realism} if n == "mujoco_camera" else p) for n, b, p in SETTINGS]
     results: dict[str, Any] = {}
-    for name, backend, physics in SETTINGS:
+    for name, backend, physics in settings:
         env = mjnav.parallel_env(backend, config=config, **physics)
         try:
             agent = make_agent(env, run_dir=args.run, greedy=args.greedy, seed=args.seed)
@@ -62,9 +68,11 @@ def run(args: argparse.Namespace) -> int:
                                      observer=TransferObserver)  # fmt: skip
         finally:
             env.close()
+    camera = ", camera " + ", ".join(f"{k}={v}" for k, v in realism.items()) if realism else ""
     print(
         f"{args.run}: {config.size[0]}×{config.size[1]}, density {config.density}, "
         f"{args.episodes} episodes per setting (seeds {args.seed}..{args.seed + args.episodes - 1})"
+        f"{camera}"
     )
     print(
         f"  {'metric':<20} "
@@ -81,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.json:
         data = {n: to_json(results[n], {"backend": b, "physics": p, "episodes": args.episodes})
-                for n, b, p in SETTINGS}  # fmt: skip
+                for n, b, p in settings}  # fmt: skip
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(
             json.dumps({"run": args.run, "env": as_dict(config), **data}, indent=2) + "\n"

@@ -7,6 +7,7 @@ from typing import Any
 
 import mjnav
 from learners.evaluation.baselines import BASELINES
+from mjnav.cli.eval import add_realism_arguments, realism_overrides
 from mjnav.envs.registry import BACKENDS
 from mjnav.physics.config import PERCEPTION_MODES
 from mjnav.world.errors import UserError
@@ -33,6 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="env backend (default: mujoco)",
     )
     parser.add_argument("--perception", choices=PERCEPTION_MODES, help="MuJoCo tiles source")
+    add_realism_arguments(parser)
     parser.add_argument("--out", default="rollout.mp4", help="output file (default: rollout.mp4)")
     parser.add_argument("--steps", type=int, default=40, help="decision steps (default: 40)")
     parser.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
@@ -69,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
     if args.perception and args.backend != "mujoco":
         raise UserError("--perception applies to --backend mujoco only")
     physics = {"perception": args.perception} if args.perception else {}
+    physics.update(realism_overrides(args, args.backend))
     env = mjnav.parallel_env(args.backend, config=env_config(args), **physics)
     try:
         policy = None

@@ -232,18 +232,31 @@ def test_eval_video_transfer_and_report_commands(tiny_run, tmp_path, capsys):
     )
     data = json.loads((tmp_path / "t.json").read_text())
     assert set(data) >= {"grid", "mujoco_camera", "mujoco_oracle"}
+    # The camera's realism from the command line: the camera setting carries it.
+    assert main(["transfer", "--run", run_dir, "--episodes", "1", "--preset", "realistic",
+                 "--preset-level", "2", "--json", str(tmp_path / "r.json")]) == 0  # fmt: skip
+    data = json.loads((tmp_path / "r.json").read_text())
+    assert data["mujoco_camera"]["physics"] == {"perception": "camera", "preset": "realistic",
+                                                "preset_level": 2.0}  # fmt: skip
+    assert data["mujoco_oracle"]["physics"] == {"perception": "oracle"}
+    assert main(["eval", "--run", run_dir, "--backend", "mujoco", "--preset", "realistic",
+                 "--episodes", "1", "--json", str(tmp_path / "e.json")]) == 0  # fmt: skip
+    assert json.loads((tmp_path / "e.json").read_text())["physics"]["preset"] == "realistic"
     assert main(["report", str(out)]) == 0
     # A user's mistakes: one line, exit code 2.
     capsys.readouterr()
     assert main(["eval", "--run", str(tmp_path / "nothing"), "--episodes", "1"]) == 2
     assert main(["eval", "--run", run_dir, "--perception", "oracle"]) == 2
+    assert main(["eval", "--run", run_dir, "--preset", "realistic"]) == 2  # grid backend
+    assert main(["eval", "--run", run_dir, "--backend", "mujoco", "--preset-level", "2"]) == 2
+    assert main(["video", "--run", run_dir, "--backend", "grid", "--preset", "realistic"]) == 2
     assert main(["report", str(tmp_path / "nothing")]) == 2
     bad = tmp_path / "bad"
     bad.mkdir()
     (bad / "checkpoint.pt").write_bytes(b"not a checkpoint")
     assert main(["eval", "--run", str(bad), "--episodes", "1"]) == 2
     err = capsys.readouterr().err
-    assert "Traceback" not in err and "corrupt" in err and len(err.strip().splitlines()) == 4
+    assert "Traceback" not in err and "corrupt" in err and len(err.strip().splitlines()) == 7
 
 
 def test_train_command(tmp_path, capsys):
