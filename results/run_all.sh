@@ -26,6 +26,12 @@ mjnav run learning_target --set policy.encoder=flat --set policy.abstractor=none
 # recipe; about 16 minutes), then the same policy fine-tuned in MuJoCo (about 10).
 mjnav run sim2grid --quiet && copy sim2grid sim2grid
 mjnav run sim2grid_finetune --quiet && copy sim2grid_finetune sim2grid_finetune
+# The same fine-tune for 15 minutes, and for 4 minutes at the default level 1.
+mjnav run sim2grid_finetune --set train.minutes=15 --out runs/sim2grid_finetune_15min --quiet \
+  && copy sim2grid_finetune_15min sim2grid_finetune_15min
+mjnav run sim2grid_finetune --set 'scenario.physics={ preset = "realistic", preset_level = 1.0 }' \
+  --set 'scenario.description="The sim2grid policy fine-tuned for 4 minutes in MuJoCo under the realistic preset at level 1, evaluated on the grid and at levels 1, 4 and 5."' \
+  --out runs/sim2grid_finetune_level1 --quiet && copy sim2grid_finetune_level1 sim2grid_finetune_level1
 # The reduced runs of issue 4 (before the learning recipe of issue 9).
 mjnav run paper_fig2_abstraction $R --episodes 200 && copy paper_fig2_abstraction paper_fig2_abstraction
 mjnav run paper_fig3_generalization $R --episodes 300 --out runs/paper_fig2_abstraction \
