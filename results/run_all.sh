@@ -27,7 +27,9 @@ mjnav run learning_target --set policy.encoder=flat --set policy.abstractor=none
 mjnav run sim2grid --quiet && copy sim2grid sim2grid
 mjnav run sim2grid_finetune --quiet && copy sim2grid_finetune sim2grid_finetune
 # The same fine-tune for 15 minutes, and for 4 minutes at the default level 1.
-mjnav run sim2grid_finetune --set train.minutes=15 --out runs/sim2grid_finetune_15min --quiet \
+mjnav run sim2grid_finetune --set train.minutes=15 \
+  --set 'scenario.description="The sim2grid policy fine-tuned for 15 minutes in MuJoCo under the realistic preset at level 4, evaluated on the grid and at levels 1, 4 and 5."' \
+  --out runs/sim2grid_finetune_15min --quiet \
   && copy sim2grid_finetune_15min sim2grid_finetune_15min
 mjnav run sim2grid_finetune --set 'scenario.physics={ preset = "realistic", preset_level = 1.0 }' \
   --set 'scenario.description="The sim2grid policy fine-tuned for 4 minutes in MuJoCo under the realistic preset at level 1, evaluated on the grid and at levels 1, 4 and 5."' \
