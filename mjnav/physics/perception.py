@@ -7,12 +7,14 @@ brightly each surface is lit: unsaturated bright = floor, unsaturated dark = wal
 (tops and sides), saturated green = goal pad, any other saturated hue = a robot. A
 robot's camera has automatic white balance and exposure: before labelling, each
 channel is scaled so that the brightest tenth of the image (the floor, which every
-view shows around the robot's own cell) has the floor's paint colour, so a warm, cold,
-dim or bright light reads as the clean one. Paint also needs an absolute colourfulness
-(max − min of RGB), so a dark, slightly tinted wall side is not a robot.
-Each tile then votes over a window inside it (one compiled pass over the pixels), so a robot off its cell centre by up to
-a tenth of a cell (a sub-pixel shift of every tile at 8 px per tile) and the parallax
-of the wall tops do not change the answer. Precedence follows ``mjnav.world.tiles``: SELF
+view shows around the robot's own cell) has the clean floor's colour, so a warm, cold,
+dim or bright light, or a drifted floor paint, reads as the clean one (the backend
+skips this on a clean scene, where the gains are exactly 1). Paint also needs an
+absolute colourfulness (max − min of RGB) and a value that a dark, tinted wall does not
+reach. Each tile then votes over a window inside it (one compiled pass over the
+pixels; GOAL or AGENT need a quarter of it), so a robot off its cell centre by up to a
+tenth of a cell (a sub-pixel shift of every tile at 8 px per tile) and the parallax of
+the wall tops do not change the answer. Precedence follows ``mjnav.world.tiles``: SELF
 (centre) over GOAL over AGENT over the static map.
 """
 
