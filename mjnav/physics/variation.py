@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 
+from mjnav.physics import constants as K
 from mjnav.physics.config import PhysicsConfig
 from mjnav.physics.mj import mujoco
 
@@ -74,7 +75,7 @@ def vary_colours(model: object, config: PhysicsConfig, rng: np.random.Generator,
         return
     rgba = model.mat_rgba  # type: ignore[attr-defined]
     groups = [[name] for name in JITTERED_MATERIALS] + [
-        [f"robot_{i}/paint", f"robot_{i}/trim"] for i in range(n_robots)
+        [K.scoped(i, "paint"), K.scoped(i, "trim")] for i in range(n_robots)
     ]
     for names in groups:
         factor = rng.uniform(1 - c, 1 + c, size=3)
