@@ -39,7 +39,7 @@ from tqdm import tqdm
 from learners.evaluation.batch import evaluate_batch
 from learners.evaluation.metrics import METRICS
 from learners.networks.policy import make_policies
-from learners.training.checkpoint import load_checkpoint, save_checkpoint
+from learners.training.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from learners.training.config import TrainSpec
 from learners.training.shared_adam import SharedAdam
 
@@ -103,6 +103,11 @@ def build(
         torch.set_rng_state(payload["rng"]["torch"])
     elif cfg.init_from is not None:
         source = Path(cfg.init_from)
+        if not source.exists():
+            raise CheckpointError(
+                f"train.init_from={cfg.init_from!r} does not exist (relative paths start in "
+                f"{Path.cwd()}): train that run first"
+            )
         source = source / "checkpoint.pt" if source.is_dir() else source
         models.load_state_dict(load_checkpoint(source, spec.to_dict())["models"])
     return state
