@@ -212,7 +212,7 @@ def write_report(
         lines += _final_table(curves)
     for name, per_variant in evals.items():
         lines += [f"## Evaluation `{name}`", ""]
-        meta = next(iter(next(iter(per_variant.values())).values()))
+        meta = first_meta(per_variant)
         lines += [_eval_meta(meta), ""]
         lines += _eval_table(per_variant)
         if name in bars:
@@ -327,8 +327,8 @@ def transfer_table(evals: dict[str, dict[str, dict[int, dict[str, Any]]]]) -> li
 
     grid = [n for n, pv in evals.items() if _backend(pv) == "grid"]
     # The realism sweep's levels have their own section (mjnav.experiments.sweep).
-    physics = [n for n, pv in evals.items() if _backend(pv) == "mujoco" and not is_sweep(
-        next(iter(next(iter(pv.values())).values())))]  # fmt: skip
+    physics = [n for n, pv in evals.items()
+               if _backend(pv) == "mujoco" and not is_sweep(first_meta(pv))]  # fmt: skip
     if not grid or not physics:
         return []
     base = grid[0]
@@ -357,6 +357,10 @@ def transfer_table(evals: dict[str, dict[str, dict[int, dict[str, Any]]]]) -> li
     return lines
 
 
+def first_meta(per_variant: dict[str, dict[int, dict[str, Any]]]) -> dict[str, Any]:
+    """The JSON of an evaluation's first variant and seed (its settings are shared)."""
+    return next(iter(next(iter(per_variant.values())).values()))
+
+
 def _backend(per_variant: dict[str, dict[int, dict[str, Any]]]) -> str:
-    first = next(iter(next(iter(per_variant.values())).values()))
-    return str(first.get("backend", ""))
+    return str(first_meta(per_variant).get("backend", ""))

@@ -13,7 +13,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from mjnav.experiments.report import across_seeds, fmt
+from mjnav.experiments.report import across_seeds, first_meta, fmt
 
 #: The sweep table's columns: the chain from pixels to outcomes.
 SWEEP_METRICS = ("perception_accuracy", "rule_agreement", "team_success", "spl", "reward")
@@ -23,22 +23,15 @@ GAP_METRICS = ("team_success", "spl", "reward")
 Evals = dict[str, dict[str, dict[int, dict[str, Any]]]]
 
 
-def _first_meta(per_variant: dict[str, dict[int, dict[str, Any]]]) -> dict[str, Any]:
-    return next(iter(next(iter(per_variant.values())).values()))
+def is_sweep(meta: dict[str, Any]) -> bool:
+    """The evaluation (its JSON) is one of the sweep's levels."""
+    return "preset_level" in (meta.get("physics") or {})
 
 
 def sweep_levels(evals: Evals) -> list[tuple[float, str]]:
     """(level, evaluation name) of the sweep's evaluations, by level."""
-    found = []
-    for name, per_variant in evals.items():
-        physics = _first_meta(per_variant).get("physics") or {}
-        if "preset_level" in physics:
-            found.append((float(physics["preset_level"]), name))
-    return sorted(found)
-
-
-def is_sweep(meta: dict[str, Any]) -> bool:
-    return "preset_level" in (meta.get("physics") or {})
+    metas = {name: first_meta(per_variant) for name, per_variant in evals.items()}
+    return sorted((float(m["physics"]["preset_level"]), n) for n, m in metas.items() if is_sweep(m))
 
 
 def gap(a: tuple[float, float, int], b: tuple[float, float, int]) -> str:
@@ -53,11 +46,13 @@ def gap(a: tuple[float, float, int], b: tuple[float, float, int]) -> str:
 def sweep_section(evals: Evals, run_dir: Path) -> list[str]:
     """The report's section on the realism sweep ([] without two levels and a grid)."""
     levels = sweep_levels(evals)
-    grid = next((n for n, pv in evals.items() if _first_meta(pv).get("backend") == "grid"), None)
+    metas = {name: first_meta(per_variant) for name, per_variant in evals.items()}
+    grid = next((n for n, m in metas.items() if m.get("backend") == "grid"), None)
     if len(levels) < 2 or grid is None:
         return []
-    oracle = [n for n, pv in evals.items() if _first_meta(pv).get("backend") == "mujoco"
-              and (_first_meta(pv).get("physics") or {}).get("perception") == "oracle"]  # fmt: skip
+    oracle = [n for n, m in metas.items() if m.get("backend") == "mujoco"
+              and (m.get("physics") or {}).get("perception") == "oracle"]  # fmt: skip
+    level_of = {name: level for level, name in levels}
     lines = [
         "## Realism sweep",
         "",
@@ -90,9 +85,8 @@ def sweep_section(evals: Evals, run_dir: Path) -> list[str]:
             cells = [_cell(m, stats[m]) for m in SWEEP_METRICS]
             gaps = ["–" if name == grid else gap(stats[m], base[m]) for m in GAP_METRICS]
             lines.append(f"| {label} | {episodes:,} | " + " | ".join(cells + gaps) + " |")
-            if is_sweep(_first_meta(evals[name])):
-                level = float(_first_meta(evals[name])["physics"]["preset_level"])
-                points.append((level, stats))
+            if name in level_of:
+                points.append((level_of[name], stats))
         png = run_dir / "plots" / f"sweep_{variant}.png"
         plot_sweep(points, base, png, f"realism sweep: {variant}")
         lines += ["", f"![realism sweep]({png.relative_to(run_dir).as_posix()})", ""]

@@ -166,17 +166,14 @@ class MujocoBackend:
         needs_images = self.config.perception == "camera" or self.config.return_image
         if needs_images:
             assert self.cameras is not None
-            if self.config.camera_shake > 0:
-                assert self._rng is not None
-                self.last_images = []
-                model, xmat = world.model, world.data.cam_xmat
-                for i, cam in enumerate(world.ego_cameras):
+            shake, xmat = self.config.camera_shake, world.data.cam_xmat
+            self.last_images = []
+            for i, cam in enumerate(world.ego_cameras):
+                if shake > 0:
+                    assert self._rng is not None
                     # A track camera's orientation is cam_mat0 until the next mj_step.
-                    xmat[cam] = shaken(model.cam_mat0[cam], self.config.camera_shake,
-                                       self._rng)  # fmt: skip
-                    self.last_images.append(self.cameras.ego(i))
-            else:
-                self.last_images = [self.cameras.ego(i) for i in range(world.n_robots)]
+                    xmat[cam] = shaken(world.model.cam_mat0[cam], shake, self._rng)
+                self.last_images.append(self.cameras.ego(i))
             if self.config.pixel_noise > 0:
                 assert self._rng is not None
                 self.last_images = [add_pixel_noise(im, self.config.pixel_noise, self._rng)

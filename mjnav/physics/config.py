@@ -119,14 +119,10 @@ class PhysicsConfig:
             "in (0, 0.5) rad",
         )
         _check(self.move_time_budget > 0, "move_time_budget", self.move_time_budget, "> 0 s")
-        _check(0 <= self.pixel_noise <= 64, "pixel_noise", self.pixel_noise, "in [0, 64]")
-        for key in ("light_jitter", "light_tint"):
-            _check(0 <= getattr(self, key) < 1, key, getattr(self, key), "in [0, 1)")
-        _check(0 <= self.light_tilt <= 1.0, "light_tilt", self.light_tilt, "in [0, 1] rad")
-        for key, top in (("colour_jitter", 0.5), ("texture_noise", 0.9), ("wheel_slip", 0.5)):
-            _check(0 <= getattr(self, key) <= top, key, getattr(self, key), f"in [0, {top}]")
-        for key in ("camera_tilt", "camera_shake"):
-            _check(0 <= getattr(self, key) <= 0.1, key, getattr(self, key), "in [0, 0.1] rad")
+        for key, (top, closed, unit) in REALISM_BOUNDS.items():
+            value = getattr(self, key)
+            ok = 0 <= value <= top if closed else 0 <= value < top
+            _check(ok, key, value, f"in [0, {top:g}{']' if closed else ')'}{unit}")
         _check(
             0 <= self.camera_offset <= 0.1 * self.cell_size,
             "camera_offset",
@@ -205,19 +201,25 @@ PRESETS: dict[str, dict[str, float]] = {
 }
 
 
-#: The most a scaled preset sets each option to (``preset``): the options' own limits,
-#: or just below them where the limit is open (a light scaled by 1 ± 0.95 at most).
+#: Each realism option's upper bound, whether the bound itself is allowed, and its unit
+#: (``camera_offset``'s bound is 10% of the config's cell size, checked on its own).
+REALISM_BOUNDS: dict[str, tuple[float, bool, str]] = {
+    "pixel_noise": (64.0, True, ""),
+    "light_jitter": (1.0, False, ""),
+    "light_tint": (1.0, False, ""),
+    "light_tilt": (1.0, True, " rad"),
+    "colour_jitter": (0.5, True, ""),
+    "texture_noise": (0.9, True, ""),
+    "wheel_slip": (0.5, True, ""),
+    "camera_tilt": (0.1, True, " rad"),
+    "camera_shake": (0.1, True, " rad"),
+}
+#: The most a scaled preset sets each option to (``preset``): the options' own bounds,
+#: or 95% of them where the bound is open (a light scaled by 1 ± 0.95 at most), and a
+#: camera offset that every allowed cell size accepts.
 PRESET_LIMITS = {
-    "pixel_noise": 64.0,
-    "light_jitter": 0.95,
-    "light_tint": 0.95,
-    "light_tilt": 1.0,
-    "colour_jitter": 0.5,
-    "texture_noise": 0.9,
-    "camera_tilt": 0.1,
-    "camera_offset": 0.04,
-    "camera_shake": 0.1,
-    "wheel_slip": 0.5,
+    **{key: top if closed else 0.95 * top for key, (top, closed, _) in REALISM_BOUNDS.items()},
+    "camera_offset": 0.1 * MIN_CELL_SIZE,
 }
 
 
