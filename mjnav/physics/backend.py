@@ -166,14 +166,9 @@ class MujocoBackend:
         needs_images = self.config.perception == "camera" or self.config.return_image
         if needs_images:
             assert self.cameras is not None
-            shake, xmat = self.config.camera_shake, world.data.cam_xmat
-            self.last_images = []
-            for i, cam in enumerate(world.ego_cameras):
-                if shake > 0:
-                    assert self._rng is not None
-                    # A track camera's orientation is cam_mat0 until the next mj_step.
-                    xmat[cam] = shaken(world.model.cam_mat0[cam], shake, self._rng)
-                self.last_images.append(self.cameras.ego(i))
+            if self.config.camera_shake > 0:
+                self._shake_cameras()
+            self.last_images = [self.cameras.ego(i) for i in range(world.n_robots)]
             if self.config.pixel_noise > 0:
                 assert self._rng is not None
                 self.last_images = [add_pixel_noise(im, self.config.pixel_noise, self._rng)
@@ -184,6 +179,15 @@ class MujocoBackend:
         smooth = self.config.pixel_noise > 0  # a noisy camera's images are denoised first
         balance = self.config.varies_scene  # the clean scene's gains are exactly 1
         return [segment_tiles(image, view, smooth, balance) for image in self.last_images or []]
+
+    def _shake_cameras(self) -> None:
+        """Tilt every egocentric camera by one frame's shake, for the next render (a track
+        camera's orientation is ``cam_mat0`` until the next ``mj_step`` recomputes it)."""
+        world = self._world()
+        assert self._rng is not None
+        xmat, mat0 = world.data.cam_xmat, world.model.cam_mat0
+        for cam in world.ego_cameras:
+            xmat[cam] = shaken(mat0[cam], self.config.camera_shake, self._rng)
 
     def _drive(
         self, positions: list[Cell], plan: P.MovePlan, arrived: list[bool]
