@@ -410,16 +410,21 @@ class RGAEAbstractor(nn.Module):
         information; the objects' relational graph changes with what the agent sees.
         """
         objects = 1.0 - features[..., 0]  # one-hot class 0 is FLOOR
-        return adjacency * objects[:, None, :, None] * objects[:, None, None, :]
+        pairs = objects.unsqueeze(-1) * objects.unsqueeze(-2)  # (batch, N, N)
+        return adjacency * pairs.unsqueeze(1)
 
     def reconstruction_loss(self, z: Tensor, adjacency: Tensor, features: Tensor) -> Tensor:
         """BCE of the objects' relational graph (off-diagonal) plus CE of the node classes."""
         adjacency_logits, class_logits = self.decode(z)
         target = self.object_adjacency(adjacency, features).expand_as(adjacency_logits)
-        off_diagonal = ~torch.eye(z.shape[1], dtype=torch.bool, device=z.device)
+        # The mean over off-diagonal pairs, as a 0/1 weight on every pair rescaled by
+        # N/(N-1): the same value as indexing the off-diagonal entries out, at half the
+        # time (no gather and scatter of the batch × R × N × N logits).
+        n = z.shape[1]
+        off_diagonal = 1.0 - torch.eye(n, dtype=z.dtype, device=z.device)
         bce = F.binary_cross_entropy_with_logits(
-            adjacency_logits[..., off_diagonal], target[..., off_diagonal]
-        )
+            adjacency_logits, target, weight=off_diagonal
+        ) * (n / (n - 1))
         classes = features[..., : self.num_classes].argmax(-1)
         ce = F.cross_entropy(class_logits.flatten(0, 1), classes.flatten())
         return bce + ce
