@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -39,6 +39,9 @@ class Estimate:
     mean: float
     ci95: float
     n: int
+    values: tuple[float, ...] = field(default=(), repr=False, compare=False)
+    """The per-episode values, in episode order (episode k had seed ``seed + k``): what a
+    bootstrap over episodes resamples (``mjnav.experiments.stats``)."""
 
     def __str__(self) -> str:
         return f"{self.mean:.3f} ± {self.ci95:.3f}"
@@ -49,7 +52,7 @@ def estimate(values: Iterable[float]) -> Estimate:
     if x.size == 0:
         raise ValueError("cannot estimate a metric from zero episodes")
     half = 1.96 * x.std(ddof=1) / math.sqrt(x.size) if x.size > 1 else float("nan")
-    return Estimate(float(x.mean()), float(half), int(x.size))
+    return Estimate(float(x.mean()), float(half), int(x.size), tuple(x.tolist()))
 
 
 def spl(success: bool, shortest: int, taken: int) -> float:

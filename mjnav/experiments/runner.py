@@ -2,7 +2,7 @@
 
 Phases, each skipped when its output already exists:
 
-1. train every variant × seed (``<out>/<variant>/seed_<s>/``; a run interrupted
+1. train every variant × seed, seed by seed (``<out>/<variant>/seed_<s>/``; a run interrupted
    mid-way resumes from its checkpoint, a finished one has ``train_done.json``);
 2. evaluate every trained policy in every ``[[eval]]`` setting
    (``<out>/<variant>/seed_<s>/eval/<name>.json``);
@@ -59,8 +59,10 @@ def run_scenario(
     out.mkdir(parents=True, exist_ok=True)
     seeds = scenario.header.seeds[: budget.seeds] if budget.seeds else scenario.header.seeds
     _write_meta(scenario, out, command)
-    for variant in scenario.variants:
-        for seed in seeds:
+    # Seed by seed: after each sitting every variant has the same seeds done, so a
+    # figure produced over several sittings compares like with like at every stage.
+    for seed in seeds:
+        for variant in scenario.variants:
             train_phase(scenario, variant, seed, out, budget, log, quiet)
             for spec in scenario.evals:
                 eval_phase(scenario, variant, seed, spec, out, budget, log)
