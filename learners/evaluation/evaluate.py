@@ -98,8 +98,12 @@ def to_json(results: dict[str, Estimate], meta: dict[str, Any]) -> dict[str, Any
     return {
         **meta,
         "metrics": {
-            k: {"mean": v.mean, "ci95": None if math.isnan(v.ci95) else v.ci95, "n": v.n,
-                "values": [round(x, 6) for x in v.values]}
+            k: {
+                "mean": v.mean,
+                "ci95": None if math.isnan(v.ci95) else v.ci95,
+                "n": v.n,
+                "values": [round(x, 6) for x in v.values],
+            }
             for k, v in results.items()
         },
     }

@@ -422,9 +422,8 @@ class RGAEAbstractor(nn.Module):
         # time (no gather and scatter of the batch × R × N × N logits).
         n = z.shape[1]
         off_diagonal = 1.0 - torch.eye(n, dtype=z.dtype, device=z.device)
-        bce = F.binary_cross_entropy_with_logits(
-            adjacency_logits, target, weight=off_diagonal
-        ) * (n / (n - 1))
+        per_pair = F.binary_cross_entropy_with_logits(adjacency_logits, target, weight=off_diagonal)
+        bce = per_pair * (n / (n - 1))
         classes = features[..., : self.num_classes].argmax(-1)
         ce = F.cross_entropy(class_logits.flatten(0, 1), classes.flatten())
         return bce + ce
