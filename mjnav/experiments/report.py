@@ -205,6 +205,13 @@ def write_report(
         "",
     ]
     lines += _budget(run_dir)
+    from mjnav.experiments.probes_report import abstraction_section, channel_section, read_probes
+    from mjnav.experiments.verdicts import claims_section, completeness, read_meta
+
+    meta = read_meta(run_dir)
+    seeds_lines, complete = completeness(run_dir, meta)
+    lines += seeds_lines
+    lines += claims_section(meta, curves, evals, complete)
     if curves:
         lines += ["## Training curves (periodic evaluations)", ""]
         for metric in curves_metrics:
@@ -212,14 +219,16 @@ def write_report(
         lines += _final_table(curves)
     for name, per_variant in evals.items():
         lines += [f"## Evaluation `{name}`", ""]
-        meta = first_meta(per_variant)
-        lines += [_eval_meta(meta), ""]
+        lines += [_eval_meta(first_meta(per_variant)), ""]
         lines += _eval_table(per_variant)
         if name in bars:
             png = run_dir / "plots" / f"bars_{name}.png"
             plot_bars(per_variant, png, f"{title}: {name}")
             lines += ["", f"![{name}](plots/{png.name})"]
         lines.append("")
+    probes = read_probes(run_dir)
+    lines += channel_section(evals, probes)
+    lines += abstraction_section(probes, run_dir)
     lines += transfer_table(evals)
     from mjnav.experiments.sweep import sweep_section
 
@@ -309,6 +318,8 @@ def _eval_meta(meta: dict[str, Any]) -> str:
         parts.append("physics " + ", ".join(f"{k}={v}" for k, v in meta["physics"].items()))
     parts += [f"{k} {env[k]}" for k in ("size", "density", "max_steps") if k in env]
     parts.append(f"{meta.get('episodes', '?')} episodes per seed")
+    if meta.get("channel", "intact") != "intact":
+        parts.append(f"received messages {meta['channel']}")
     return "Setting: " + "; ".join(str(p) for p in parts) + "."
 
 

@@ -22,15 +22,18 @@ Output directory layout::
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 import mjnav
 from mjnav.experiments.scenario import EvalSpec, Scenario, Variant
 from mjnav.experiments.training import make_agent, train_spec, trainer
 from mjnav.world.config import as_dict
+from mjnav.world.errors import UserError
 
 
 @dataclass(frozen=True)
@@ -47,6 +50,21 @@ def seed_dir(out: Path, variant: Variant, seed: int) -> Path:
     return out / variant.name / f"seed_{seed}"
 
 
+def trained_root(scenario: Scenario, out: Path) -> Path:
+    """Where the scenario's trained policies live: ``out`` itself, or with
+    ``[scenario] train_from`` that scenario's run directory (beside ``out``)."""
+    source = scenario.header.train_from
+    if not source:
+        return out
+    path = Path(source)
+    return path if path.is_absolute() or path.exists() else out.parent / source
+
+
+def policy_dir(scenario: Scenario, out: Path, variant: Variant, seed: int) -> Path:
+    """The directory of one trained policy (its ``checkpoint.pt``)."""
+    return seed_dir(trained_root(scenario, out), variant, seed)
+
+
 def run_scenario(
     scenario: Scenario,
     out: Path,
@@ -58,14 +76,18 @@ def run_scenario(
     """Run or resume every phase; returns the report's path."""
     out.mkdir(parents=True, exist_ok=True)
     seeds = scenario.header.seeds[: budget.seeds] if budget.seeds else scenario.header.seeds
-    _write_meta(scenario, out, command)
+    _write_meta(scenario, out, command, budget, seeds)
     # Seed by seed: after each sitting every variant has the same seeds done, so a
     # figure produced over several sittings compares like with like at every stage.
     for seed in seeds:
         for variant in scenario.variants:
-            train_phase(scenario, variant, seed, out, budget, log, quiet)
+            if scenario.header.train_from:
+                require_trained(scenario, variant, seed, out)
+            else:
+                train_phase(scenario, variant, seed, out, budget, log, quiet)
             for spec in scenario.evals:
                 eval_phase(scenario, variant, seed, spec, out, budget, log)
+            analysis_phase(scenario, variant, seed, out, budget, log)
     for spec in scenario.evals:
         for baseline in spec.baselines:
             baseline_phase(scenario, spec, baseline, out, budget, log)
@@ -104,6 +126,38 @@ def train_phase(scenario, variant, seed, out, budget, log, quiet) -> None:
     done.write_text(json.dumps(row, indent=2) + "\n")
 
 
+def require_trained(scenario: Scenario, variant: Variant, seed: int, out: Path) -> None:
+    """With ``train_from``: the policy must be trained there; else one clear error."""
+    directory = policy_dir(scenario, out, variant, seed)
+    if not (directory / "train_done.json").exists():
+        source = scenario.header.train_from
+        raise UserError(
+            f"{scenario.name} evaluates the policies of {source!r}, but {variant.name} seed "
+            f"{seed} is not trained in {str(directory)!r}: run `mjnav run {source}` first"
+        )
+
+
+def analysis_phase(scenario, variant, seed, out, budget, log) -> None:
+    """``[analysis]``: the channel and abstraction probes of one policy."""
+    from learners.evaluation.probes import probe_run
+
+    spec = scenario.analysis
+    if spec.episodes == 0 or (spec.variants and variant.name not in spec.variants):
+        return
+    path = seed_dir(out, variant, seed) / "analysis" / "probes.json"
+    if path.exists():
+        log(f"[analysis] {variant.name} seed {seed}: done, skipped")
+        return
+    episodes = min(spec.episodes, budget.episodes) if budget.episodes else spec.episodes
+    env_cfg = mjnav.NavConfig.from_dict(scenario.variant_config(variant)["env"])
+    log(f"[analysis] {variant.name} seed {seed}: probes on {episodes} grid episodes")
+    result = probe_run(policy_dir(scenario, out, variant, seed), env_cfg, episodes, spec.seed,
+                       seed)  # fmt: skip
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"variant": variant.name, "train_seed": seed, **result},
+                               indent=1) + "\n")  # fmt: skip
+
+
 def eval_phase(scenario, variant, seed, spec: EvalSpec, out, budget, log) -> None:
     from learners.evaluation.evaluate import write_json
 
@@ -113,14 +167,18 @@ def eval_phase(scenario, variant, seed, spec: EvalSpec, out, budget, log) -> Non
         return
     episodes = min(spec.episodes, budget.episodes) if budget.episodes else spec.episodes
     env_cfg = scenario.eval_env(variant, spec)
-    log(f"[eval] {variant.name} seed {seed} {spec.name}: {episodes} episodes on {spec.backend}")
+    channel = "" if spec.channel == "intact" else f", messages {spec.channel}"
+    log(f"[eval] {variant.name} seed {seed} {spec.name}: {episodes} episodes on "
+        f"{spec.backend}{channel}")  # fmt: skip
+    trained = policy_dir(scenario, out, variant, seed)
     if spec.backend == "grid" and spec.batched:
-        results = _evaluate_batched(seed_dir(out, variant, seed), env_cfg, episodes, spec, seed)
+        results = _evaluate_batched(trained, env_cfg, episodes, spec, seed)
     else:
-        results = _evaluate_envs(seed_dir(out, variant, seed), env_cfg, episodes, spec, seed)
+        results = _evaluate_envs(trained, env_cfg, episodes, spec, seed)
     meta = {"variant": variant.name, "train_seed": seed, "backend": spec.backend,
             "episodes": episodes, "seed": spec.seed, "greedy": spec.greedy,
-            "env": as_dict(env_cfg), "physics": dict(spec.physics)}  # fmt: skip
+            "channel": spec.channel, "env": as_dict(env_cfg),
+            "physics": dict(spec.physics)}  # fmt: skip
     write_json(path, results, meta)
 
 
@@ -155,8 +213,10 @@ def _evaluate_batched(run_dir: Path, env_cfg, episodes: int, spec: EvalSpec, see
 
     trained, models = load_trained(run_dir)
     check_env_matches(trained.env, env_cfg)
+    rng = np.random.default_rng([seed, spec.seed])  # the shuffle's permutations
     return evaluate_batch(models, env_cfg, episodes, seed=spec.seed, greedy=spec.greedy,
-                          generator=torch.Generator().manual_seed(seed))  # fmt: skip
+                          generator=torch.Generator().manual_seed(seed), channel=spec.channel,
+                          rng=rng)  # fmt: skip
 
 
 def _evaluate_envs(run_dir: Path, env_cfg, episodes: int, spec: EvalSpec, seed: int):
@@ -205,12 +265,22 @@ def report_phase(scenario: Scenario, out: Path) -> Path:
     )  # fmt: skip
 
 
-def _write_meta(scenario: Scenario, out: Path, command: str) -> None:
+def _write_meta(
+    scenario: Scenario, out: Path, command: str, budget: Budget, seeds: Sequence[int]
+) -> None:
     meta: dict[str, Any] = {
         **asdict(scenario.header),
         "scenario_file": str(scenario.path),
         "command": command,
         "curves": list(scenario.report.curves),
         "bars": list(scenario.report.bars),
+        "variants": [v.name for v in scenario.variants],
+        "evals": [e.name for e in scenario.evals],
+        "claims": [asdict(c) for c in scenario.claims],
+        "seeds_planned": list(seeds),
+        "total_steps": {
+            v.name: budget.total_steps or scenario.variant_config(v)["train"].get("total_steps")
+            for v in scenario.variants
+        },  # fmt: skip
     }
     (out / "scenario.json").write_text(json.dumps(meta, indent=2) + "\n")

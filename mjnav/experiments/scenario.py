@@ -41,7 +41,8 @@ from mjnav.world.config import ConfigError, NavConfig, from_dict
 from mjnav.world.data_files import data_dir
 
 SCENARIO_DIR = data_dir("scenarios")
-TABLES = ("scenario", "env", "policy", "train", "variant", "eval", "video", "report")
+TABLES = ("scenario", "env", "policy", "train", "variant", "eval", "video", "report",
+          "analysis", "claim")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,10 @@ class Header:
     ``{ preset = "realistic" }``."""
     trainer: str = "local"
     """Training engine: ``local`` (torch.multiprocessing) or ``ray``."""
+    train_from: str = ""
+    """Another scenario whose trained policies this one evaluates, e.g. Fig. 3 on Fig. 2's:
+    its run directory, relative to the folder that holds this run's (``runs/``), or a
+    path. This scenario then trains nothing; its variants and seeds must exist there."""
 
 
 @dataclass(frozen=True)
@@ -93,6 +98,11 @@ class EvalSpec:
     baselines: tuple[str, ...] = ()
     """Baselines (``learners.evaluation.baselines``) played on the same episodes, reported beside
     the learned policies as variants ``baseline-<name>``."""
+    channel: str = "intact"
+    """Test-time intervention on the received messages (grid, batched): ``intact``,
+    ``zero`` (all-zero bits) or ``shuffle`` (another episode's messages of the same step);
+    see ``learners.evaluation.batch``. The report sets each beside the intact evaluation
+    of the same setting: the drop is what the channel is worth."""
 
 
 @dataclass(frozen=True)
@@ -116,6 +126,54 @@ class ReportSpec:
 
 
 @dataclass(frozen=True)
+class AnalysisSpec:
+    """``[analysis]``: the probes of ``learners.evaluation.probes`` on every trained
+    policy (``<variant>/seed_<s>/analysis/probes.json``): the channel's mutual
+    information for policies with messages, what the MLP abstractor keeps."""
+
+    episodes: int = 0
+    """Grid episodes per policy in the training setting; 0: no analysis."""
+    seed: int = 10_000
+    """First episode seed."""
+    variants: tuple[str, ...] = ()
+    """Variants probed; empty: every variant."""
+
+
+CLAIM_OPERATORS = (">", "<")
+
+
+@dataclass(frozen=True)
+class ClaimSpec:
+    """``[[claim]]``: one claim of the paper, decided in the report
+    (``mjnav.experiments.claims``)."""
+
+    name: str
+    text: str = ""
+    """The paper's words."""
+    compare: tuple[str, ...] = ()
+    """Comparisons that must all hold, each ``"a > b"`` or ``"a < b"``: variant a's
+    ``metric`` above (below) variant b's; a baseline is ``baseline-<name>``."""
+    metric: str = "reward"
+    eval: str = ""
+    """The evaluation compared (its per-episode values, bootstrapped over seeds and
+    episodes); empty: the training curve, each seed's mean over its periodic
+    evaluations (bootstrapped over seeds)."""
+
+    def comparisons(self) -> list[tuple[str, str, str]]:
+        """(a, operator, b) of every entry of ``compare``."""
+        out = []
+        for text in self.compare:
+            parts = text.split()
+            if len(parts) != 3 or parts[1] not in CLAIM_OPERATORS:
+                raise ConfigError(
+                    f"claim {self.name!r}: compare entry {text!r} is invalid: expected "
+                    "'<variant> > <variant>' or '<variant> < <variant>'"
+                )
+            out.append((parts[0], parts[1], parts[2]))
+        return out
+
+
+@dataclass(frozen=True)
 class Scenario:
     header: Header
     env: dict[str, Any]
@@ -126,6 +184,8 @@ class Scenario:
     video: VideoSpec | None
     report: ReportSpec
     path: Path
+    analysis: AnalysisSpec = AnalysisSpec()
+    claims: tuple[ClaimSpec, ...] = ()
 
     @property
     def name(self) -> str:
@@ -206,6 +266,8 @@ def load_scenario(
         video=_section(path, "video", VideoSpec, data["video"]) if "video" in data else None,
         report=_section(path, "report", ReportSpec, data.get("report", {})),
         path=path,
+        analysis=_section(path, "analysis", AnalysisSpec, data.get("analysis", {})),
+        claims=tuple(_section(path, "claim", ClaimSpec, c) for c in _list(path, data, "claim")),
     )
     if validate:
         validate_scenario(scenario)
@@ -290,6 +352,52 @@ def validate_scenario(scenario: Scenario) -> None:
     missing = [b for b in scenario.report.bars if b not in eval_names]
     if missing:
         raise ConfigError(f"{where}: [report] bars name unknown evaluations {missing}")
+    from learners.evaluation.batch import CHANNEL_INTERVENTIONS
+
+    for spec in scenario.evals:
+        if spec.channel not in CHANNEL_INTERVENTIONS:
+            raise ConfigError(f"{where}: eval {spec.name!r}: channel={spec.channel!r} is "
+                              f"invalid: expected one of {CHANNEL_INTERVENTIONS}")  # fmt: skip
+        if spec.channel != "intact" and (spec.backend != "grid" or not spec.batched):
+            raise ConfigError(f"{where}: eval {spec.name!r}: channel={spec.channel!r} needs "
+                              "backend='grid' with batched=true")  # fmt: skip
+    _validate_analysis_and_claims(scenario)
+
+
+def _validate_analysis_and_claims(scenario: Scenario) -> None:
+    where, names = scenario.path, [v.name for v in scenario.variants]
+    a = scenario.analysis
+    if a.episodes < 0:
+        raise ConfigError(f"{where}: [analysis] episodes={a.episodes} is invalid: expected ≥ 0")
+    unknown = [v for v in a.variants if v not in names]
+    if unknown:
+        raise ConfigError(f"{where}: [analysis] variants {unknown} are not variants {names}")
+    evals = {e.name: e for e in scenario.evals}
+    seen = set()
+    for claim in scenario.claims:
+        if claim.name in seen:
+            raise ConfigError(f"{where}: claim names repeat: {claim.name!r}")
+        seen.add(claim.name)
+        if not claim.compare:
+            raise ConfigError(f"{where}: claim {claim.name!r} compares nothing (compare = [])")
+        from learners.evaluation.metrics import METRICS
+
+        if claim.metric not in METRICS:
+            raise ConfigError(f"{where}: claim {claim.name!r}: metric={claim.metric!r} is "
+                              f"invalid: expected one of {METRICS}")  # fmt: skip
+        if claim.eval and claim.eval not in evals:
+            raise ConfigError(f"{where}: claim {claim.name!r}: eval {claim.eval!r} is not one "
+                              f"of {sorted(evals)}")  # fmt: skip
+        try:
+            pairs = claim.comparisons()
+        except ConfigError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+        baselines = {f"baseline-{b}" for b in evals[claim.eval].baselines} if claim.eval else set()
+        for a_name, _, b_name in pairs:
+            for v in (a_name, b_name):
+                if v not in names and v not in baselines:
+                    raise ConfigError(f"{where}: claim {claim.name!r} names {v!r}: expected a "
+                                      f"variant of {names} or a baseline of its eval")  # fmt: skip
 
 
 def _check_backend(backend: str, physics: Mapping[str, Any]) -> None:

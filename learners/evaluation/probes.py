@@ -1,0 +1,243 @@
+"""What a trained team's channel carries and what its abstractor keeps, on grid episodes.
+
+Both probes are ``recorder`` callbacks of ``learners.evaluation.batch.evaluate_batch``.
+They watch the same batched episodes as an evaluation, with the same mazes and the
+same sampling.
+
+``ChannelProbe`` records, for every decision step and agent:
+- as a sender: its symbol, whether the goal is in its view, and the goal's compass
+  direction from its cell (the sign of the row and column offsets, 9 values);
+- as a receiver: the symbol it received and the move it then took.
+
+Its summary gives:
+- the mutual information I(symbol; goal in view) and I(symbol; goal direction) over
+  senders not yet on the goal;
+- I(received symbol; next move) over receivers not yet on the goal, leaving out each
+  episode's first step (the all-zero start message);
+- each with ``mjnav.experiments.stats.permutation_null``: what the estimator reads on
+  the same samples with the pairing broken.
+
+``AbstractionProbe`` hooks the graph abstractors. For every observation it counts:
+- the edges kept per relation, against the view's full adjacency;
+- the nodes removed;
+- the nodes kept per tile class (floor, wall, goal, agent, self).
+
+It keeps one observation as an example, for the report's picture: the first with the
+goal in view and a node removed, or else the first with the goal in view (tile classes,
+node mask and kept edges).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from learners.evaluation.batch import StepRecord, evaluate_batch
+from mjnav.experiments.stats import entropy, mutual_information, permutation_null
+from mjnav.world.config import NavConfig
+from mjnav.world.graph import resolve_relations
+from mjnav.world.tiles import N_TILE_CLASSES, Tile
+
+TILE_NAMES = tuple(t.name.lower() for t in Tile)
+
+
+def goal_direction(positions: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """int (...,) 0..8: (sign(Δrow) + 1) · 3 + sign(Δcol) + 1 of the goal seen from each
+    cell; 4 is on the goal. ``positions`` (..., 2), ``goals`` broadcastable to it."""
+    d = np.sign(goals - positions).astype(np.int64)
+    return (d[..., 0] + 1) * 3 + d[..., 1] + 1
+
+
+def _symbols(bits: np.ndarray) -> np.ndarray:
+    """(..., bits) 0/1 → int64 symbols, most significant bit first."""
+    weights = 1 << np.arange(bits.shape[-1] - 1, -1, -1, dtype=np.int64)
+    return (bits.astype(np.int64) * weights).sum(-1)
+
+
+class ChannelProbe:
+    """Sender and receiver samples of the channel (module docstring)."""
+
+    def __init__(self, config: NavConfig):
+        if config.comm_bits == 0:
+            raise ValueError("ChannelProbe needs a channel: comm_bits is 0")
+        self.n = config.n_agents
+        self.sent: list[np.ndarray] = []
+        self.in_view: list[np.ndarray] = []
+        self.direction: list[np.ndarray] = []
+        self.received: list[np.ndarray] = []
+        self.moves: list[np.ndarray] = []
+
+    def __call__(self, record: StepRecord) -> None:
+        if record.outputs[0].message_symbol is None:
+            raise ValueError("ChannelProbe: the policy sends no messages")
+        for i in range(self.n):
+            active = ~record.arrived[:, i]
+            symbol = record.outputs[i].message_symbol.numpy()
+            seen = (record.obs.tiles[:, i] == Tile.GOAL).any(axis=(1, 2))
+            direction = goal_direction(record.positions[:, i], record.goals)
+            self.sent.append(symbol[active])
+            self.in_view.append(seen[active])
+            self.direction.append(direction[active])
+            assert record.obs.messages is not None
+            listening = active & (record.steps > 0)
+            for slot in range(self.n - 1):  # senders in increasing order without i
+                got = _symbols(record.obs.messages[:, i, slot])
+                self.received.append(got[listening])
+                self.moves.append(record.moves[listening, i])
+
+    def summary(self, rng: np.random.Generator, null_draws: int = 20) -> dict[str, Any]:
+        sent, in_view = np.concatenate(self.sent), np.concatenate(self.in_view)
+        direction = np.concatenate(self.direction)
+        received, moves = np.concatenate(self.received), np.concatenate(self.moves)
+
+        def mi(x: np.ndarray, y: np.ndarray) -> dict[str, float]:
+            null_mean, null_max = permutation_null(x, y, rng, null_draws)
+            return {"bits": mutual_information(x, y), "null_mean": null_mean,
+                    "null_max": null_max}  # fmt: skip
+
+        return {
+            "samples_sent": int(sent.size),
+            "samples_received": int(received.size),
+            "symbols_used": int(np.unique(sent).size),
+            "symbol_entropy": entropy(sent),
+            "goal_in_view_rate": float(in_view.mean()),
+            "mi_symbol_goal_in_view": mi(sent, in_view),
+            "mi_symbol_goal_direction": mi(sent, direction),
+            "mi_received_next_move": mi(received, moves),
+            "move_entropy": entropy(moves),
+        }
+
+
+class AbstractionProbe:
+    """Counts of what the graph abstractors keep (module docstring); a context manager
+    that hooks every distinct ``perception.abstractor`` of ``policies``."""
+
+    def __init__(self, policies: Sequence[nn.Module], config: NavConfig, relations: Any):
+        self.relations = resolve_relations(relations)
+        r, n = len(self.relations), config.view**2
+        self.kept_edges = np.zeros(r)
+        self.total_edges = np.zeros(r)
+        self.removed = np.zeros(n + 1, np.int64)  # histogram of nodes removed per view
+        self.kept_nodes = np.zeros(N_TILE_CLASSES)
+        self.seen_nodes = np.zeros(N_TILE_CLASSES)
+        self.example: dict[str, Any] | None = None
+        self._hooks: list[Any] = []
+        found = [getattr(getattr(p, "perception", None), "abstractor", None) for p in policies]
+        modules = {id(m): m for m in found if m is not None}
+        if not modules:
+            raise ValueError("AbstractionProbe: the policies have no graph abstractor")
+        self._modules = list(modules.values())
+
+    def __enter__(self) -> AbstractionProbe:
+        self._hooks = [m.register_forward_hook(self._hook) for m in self._modules]
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for h in self._hooks:
+            h.remove()
+        self._hooks = []
+
+    def __call__(self, record: StepRecord) -> None:
+        """The hooks do the counting; a recorder only needs to exist for the loop."""
+
+    def _hook(self, module: nn.Module, args: tuple[Any, ...], graph: Any) -> None:
+        adjacency, features = args[1], args[2]
+        batch = features.shape[0]
+        classes = features[..., :N_TILE_CLASSES].argmax(-1).numpy()
+        mask = graph.node_mask.detach().numpy() > 0.5
+        full = adjacency.sum((-1, -2)).numpy()
+        self.total_edges += full * batch
+        if graph.edges is None:
+            kept = adjacency.expand(batch, *adjacency.shape[-3:])
+        else:
+            kept = graph.edges.dense().detach()
+        self.kept_edges += kept.sum((0, 2, 3)).numpy()
+        removed = mask.shape[1] - mask.sum(1)
+        self.removed += np.bincount(removed, minlength=self.removed.size)
+        self.kept_nodes += np.bincount(classes[mask], minlength=N_TILE_CLASSES)
+        self.seen_nodes += np.bincount(classes.reshape(-1), minlength=N_TILE_CLASSES)
+        # The example: the first view with the goal in it, replaced once by the first
+        # such view with a node removed, if one comes.
+        if self.example is None or not self.example["removed"]:
+            goal = (classes == Tile.GOAL).any(1)
+            candidates = np.flatnonzero(goal & (removed > 0))
+            if candidates.size == 0 and self.example is None:
+                candidates = np.flatnonzero(goal)
+            if candidates.size:
+                b = int(candidates[0])
+                r, i, j = np.nonzero(kept[b].numpy() > 0.5)
+                self.example = {
+                    "classes": classes[b].tolist(),
+                    "node_mask": mask[b].astype(int).tolist(),
+                    "edges": np.stack([r, i, j], 1).tolist(),
+                    "removed": int(removed[b]),
+                }
+
+    def summary(self) -> dict[str, Any]:
+        views = int(self.removed.sum())
+        if views == 0:
+            raise ValueError("AbstractionProbe saw no observation")
+        counts = np.arange(self.removed.size)
+        return {
+            "observations": views,
+            "relations": list(self.relations),
+            "edges_kept_fraction": dict(
+                zip(self.relations, (self.kept_edges / self.total_edges).tolist(), strict=True)
+            ),  # fmt: skip
+            "edges_kept_overall": float(self.kept_edges.sum() / self.total_edges.sum()),
+            "nodes_removed_mean": float((counts * self.removed).sum() / views),
+            "nodes_removed_histogram": self.removed.tolist(),
+            "nodes_kept_fraction": {
+                name: (float(k / s) if s else None)
+                for name, k, s in zip(TILE_NAMES, self.kept_nodes, self.seen_nodes, strict=True)
+            },
+            "nodes_seen": dict(zip(TILE_NAMES, self.seen_nodes.astype(int).tolist(), strict=True)),
+            "example": self.example,
+        }
+
+
+def probe_run(
+    run_dir: str | Path,
+    config: NavConfig,
+    episodes: int,
+    seed: int,
+    train_seed: int,
+    channel: bool = True,
+    abstraction: bool = True,
+) -> dict[str, Any]:
+    """Play ``episodes`` grid episodes (seeds ``seed`` on) with the checkpoint in
+    ``run_dir`` and return the probes' summaries; a probe the policy cannot have
+    (no channel, no MLP abstractor) is None."""
+    from mjnav.experiments.training import check_env_matches, load_trained
+
+    spec, models = load_trained(run_dir)
+    check_env_matches(spec.env, config)
+    probes: list[Any] = []
+    talk = ChannelProbe(config) if channel and config.comm_bits > 0 else None
+    keep = None
+    if abstraction and getattr(spec.policy, "abstractor", "none") == "mlp" \
+            and spec.policy.encoder != "flat":  # fmt: skip
+        keep = AbstractionProbe(list(models), config, spec.policy.relations)
+    probes = [p for p in (talk, keep) if p is not None]
+
+    def record(step: StepRecord) -> None:
+        for p in probes:
+            p(step)
+
+    generator = torch.Generator().manual_seed(train_seed)
+    if keep is not None:
+        with keep:
+            evaluate_batch(models, config, episodes, seed, generator=generator, recorder=record)
+    elif talk is not None:
+        evaluate_batch(models, config, episodes, seed, generator=generator, recorder=record)
+    rng = np.random.default_rng(seed)
+    return {
+        "episodes": episodes,
+        "channel": None if talk is None else talk.summary(rng),
+        "abstraction": None if keep is None else keep.summary(),
+    }

@@ -1,0 +1,199 @@
+"""The report's channel and abstraction sections (issue 12, parts 3 and 4).
+
+**The channel's worth.** Every evaluation with ``channel = "zero"`` or ``"shuffle"`` is
+set beside the intact evaluation of the same setting (same backend, env and episodes).
+The drop, intact − intervened, is bootstrapped over seeds and episodes, paired by maze
+(``mjnav.experiments.stats.bootstrap_difference``).
+
+**What the symbols carry.** This comes from each seed's ``analysis/probes.json``
+(``learners.evaluation.probes``). It gives the mutual information between a sender's
+symbol and the goal in its view and the goal's direction, and between a received symbol
+and the receiver's next move. The mean over seeds is shown with the permutation null's
+mean: what the estimator reads on the same samples with nothing to find.
+
+**What abstraction keeps.** Also from ``analysis/probes.json``: the fraction of edges
+kept per relation, the nodes removed per view, and the nodes kept per tile class. There
+is a picture of one view's kept graph (``plots/abstraction_<variant>.png``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mjnav.experiments.stats import bootstrap_difference
+from mjnav.experiments.verdicts import CLAIM_SEED, episode_values
+
+DROP_METRICS = ("team_success", "reward", "spl")
+
+
+def read_probes(run_dir: Path) -> dict[str, dict[int, dict[str, Any]]]:
+    """variant → seed → ``analysis/probes.json``."""
+    out: dict[str, dict[int, dict[str, Any]]] = {}
+    for path in sorted(run_dir.glob("*/seed_*/analysis/probes.json")):
+        variant, seed = path.parts[-4], int(path.parts[-3].removeprefix("seed_"))
+        out.setdefault(variant, {})[seed] = json.loads(path.read_text())
+    return out
+
+
+def _setting(meta: dict[str, Any]) -> tuple:
+    return (meta.get("backend"), json.dumps(meta.get("env", {}), sort_keys=True),
+            meta.get("episodes"), meta.get("seed"), meta.get("greedy"))  # fmt: skip
+
+
+def _first(per_variant: dict[str, dict[int, dict[str, Any]]]) -> dict[str, Any]:
+    return next(iter(next(iter(per_variant.values())).values()))
+
+
+def channel_section(evals: dict, probes: dict) -> list[str]:
+    """Intact vs zeroed vs shuffled messages, and the mutual information table."""
+    lines: list[str] = []
+    intact = {n: pv for n, pv in evals.items() if _first(pv).get("channel", "intact") == "intact"}
+    altered = {n: pv for n, pv in evals.items() if _first(pv).get("channel", "intact") != "intact"}
+    rng = np.random.default_rng(CLAIM_SEED)
+    rows = []
+    for name, per_variant in altered.items():
+        setting = _setting(_first(per_variant))
+        base = next((n for n, pv in intact.items() if _setting(_first(pv)) == setting), None)
+        if base is None:
+            continue
+        how = _first(per_variant)["channel"]
+        for variant, per_seed in per_variant.items():
+            reference = evals[base].get(variant)
+            if not reference:
+                continue
+            cells = []
+            for m in DROP_METRICS:
+                a, b = episode_values(reference, m), episode_values(per_seed, m)
+                if not a or not b:
+                    cells.append("–")
+                    continue
+                mean_b = float(np.mean([x.mean() for x in b]))
+                drop = bootstrap_difference(a, b, rng)
+                cells.append(f"{mean_b:.3f} (drop {drop})")
+            rows.append(f"| {variant} | {how} (`{name}` vs `{base}`) | "
+                        f"{min(len(reference), len(per_seed))} | " + " | ".join(cells) + " |")  # fmt: skip
+    if rows:
+        lines += ["## Is the channel used?", "",
+                  "Received messages replaced at test time: `zero` (all-zero bits), `shuffle` "
+                  "(at every step, the messages received in another episode of the batch). "
+                  "Each cell: the intervened mean, and the drop (intact − intervened) with its "
+                  "95% bootstrap interval over seeds and episodes, paired by maze.", "",
+                  "| variant | messages | seeds | " + " | ".join(m.replace("_", " ")
+                                                              for m in DROP_METRICS) + " |",
+                  "|---|---|---|" + "---|" * len(DROP_METRICS), *rows, ""]  # fmt: skip
+    mi_rows = []
+    for variant, per_seed in probes.items():
+        channels = [p["channel"] for p in per_seed.values() if p.get("channel")]
+        if not channels:
+            continue
+
+        def mean(key: str, sub: str | None = None, of: list = channels) -> float:
+            return float(np.mean([c[key][sub] if sub else c[key] for c in of]))
+
+        cells = [f"{mean('symbols_used'):.0f}", f"{mean('symbol_entropy'):.2f}"]
+        for key in ("mi_symbol_goal_in_view", "mi_symbol_goal_direction",
+                    "mi_received_next_move"):  # fmt: skip
+            cells.append(f"{mean(key, 'bits'):.4f} (null {mean(key, 'null_mean'):.4f})")
+        mi_rows.append(f"| {variant} | {len(channels)} | " + " | ".join(cells) + " |")
+    if mi_rows:
+        lines += ["Mutual information in bits (mean over seeds; Miller–Madow corrected; in "
+                  "brackets the permutation null, what the estimator reads on the same "
+                  "samples with the pairing broken). Senders and receivers not yet on the "
+                  "goal; a receiver's first step, with the all-zero start message, is left "
+                  "out. Goal direction: the compass sign of the goal's offset (9 values).", "",
+                  "| variant | seeds | symbols used | symbol entropy | I(symbol; goal in view) "
+                  "| I(symbol; goal direction) | I(received; next move) |",
+                  "|---|---|---|---|---|---|---|", *mi_rows, ""]  # fmt: skip
+    return lines
+
+
+def abstraction_section(probes: dict, run_dir: Path) -> list[str]:
+    """Edges kept per relation, nodes removed, nodes kept per class, one kept graph."""
+    per_variant = {v: [p["abstraction"] for p in s.values() if p.get("abstraction")]
+                   for v, s in probes.items()}  # fmt: skip
+    per_variant = {v: a for v, a in per_variant.items() if a}
+    if not per_variant:
+        return []
+    lines = ["## What does abstraction keep?", "",
+             "From the MLP abstractor's sampled keep decisions on the analysis episodes "
+             "(mean over seeds). A node is removed when none of its scored edges is kept; "
+             "the robot's own node is never removed.", ""]  # fmt: skip
+    for variant, runs in per_variant.items():
+        relations = runs[0]["relations"]
+        kept = {r: float(np.mean([a["edges_kept_fraction"][r] for a in runs])) for r in relations}
+        classes = list(runs[0]["nodes_kept_fraction"])
+        by_class = {}
+        for c in classes:
+            values = [a["nodes_kept_fraction"][c] for a in runs
+                      if a["nodes_kept_fraction"][c] is not None]  # fmt: skip
+            by_class[c] = float(np.mean(values)) if values else math.nan
+        removed = float(np.mean([a["nodes_removed_mean"] for a in runs]))
+        overall = float(np.mean([a["edges_kept_overall"] for a in runs]))
+        views = int(np.sum([a["observations"] for a in runs]))
+        nodes = len(runs[0]["nodes_removed_histogram"]) - 1
+        lines += [f"Variant `{variant}` ({len(runs)} seed{'s' if len(runs) > 1 else ''}, "
+                  f"{views:,} views): {overall:.1%} of edges kept, {removed:.2f} of {nodes} nodes "
+                  "removed per view.", "",
+                  "| relation | " + " | ".join(relations) + " |",
+                  "|---|" + "---|" * len(relations),
+                  "| edges kept | " + " | ".join(f"{kept[r]:.3f}" for r in relations) + " |", "",
+                  "| tile class | " + " | ".join(classes) + " |",
+                  "|---|" + "---|" * len(classes),
+                  "| nodes kept | " + " | ".join("–" if math.isnan(by_class[c]) else
+                                                 f"{by_class[c]:.3f}" for c in classes) + " |",
+                  ""]  # fmt: skip
+        example = runs[0].get("example")
+        if example:
+            png = run_dir / "plots" / f"abstraction_{variant}.png"
+            plot_kept_graph(example, relations, png, f"{variant}: one view's kept graph")
+            lines += [f"![{variant}: one view's kept graph](plots/{png.name})", ""]
+    return lines
+
+
+TILE_COLOURS = ("#f2f2f2", "#555555", "#2ca02c", "#1f77b4", "#d62728")
+"""floor, wall, goal, agent, self (``mjnav.world.tiles.Tile`` order)."""
+
+
+def plot_kept_graph(example: dict[str, Any], relations: list[str], path: Path, title: str) -> None:
+    """The view's tiles, removed nodes crossed out, the kept edges of the local relations
+    (between neighbouring tiles) as lines; the other relations' kept edges, which join
+    far tiles by the hundred, are counted in the title."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
+
+    classes = np.asarray(example["classes"])
+    side = int(round(math.sqrt(classes.size)))
+    mask = np.asarray(example["node_mask"]).reshape(side, side)
+    fig, ax = plt.subplots(figsize=(4.2, 4.4), dpi=100)
+    ax.imshow(classes.reshape(side, side), cmap=ListedColormap(TILE_COLOURS), vmin=0,
+              vmax=len(TILE_COLOURS) - 1)  # fmt: skip
+    counts: dict[str, int] = {}
+    for r, i, j in example["edges"]:
+        name = relations[r]
+        counts[name] = counts.get(name, 0) + 1
+        if not name.endswith("Adj"):
+            continue  # remote, aligned and adjacent edges join far tiles: counted only
+        (yi, xi), (yj, xj) = divmod(i, side), divmod(j, side)
+        ax.plot([xi, xj], [yi, yj], color="C1", linewidth=1.0, alpha=0.7)
+    for y, x in zip(*np.nonzero(mask == 0), strict=True):
+        ax.plot(x, y, marker="x", color="red", markersize=10, markeredgewidth=2)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    local = sum(v for k, v in counts.items() if k.endswith("Adj"))
+    remote = sum(v for k, v in counts.items() if not k.endswith("Adj")
+                 and k not in ("aligned", "adjacent"))  # fmt: skip
+    rest = counts.get("aligned", 0) + counts.get("adjacent", 0)
+    ax.set_title(f"{title}\nkept edges: local {local} (lines), remote {remote}, "
+                 f"aligned/adjacent {rest}; removed nodes ×", fontsize=7)  # fmt: skip
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)

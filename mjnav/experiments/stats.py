@@ -1,0 +1,188 @@
+"""Statistics behind the paper's verdicts: bootstrap intervals and mutual information.
+
+Pure numpy, apart from torch and the simulators.
+
+**Bootstrap over seeds and episodes** (``bootstrap_difference``). A variant's figure is
+a mean over training seeds of a mean over evaluation episodes. Both vary: a seed is one
+training run, an episode one maze. The two-level (hierarchical) bootstrap redraws both.
+Each replicate:
+- draws S seed slots with replacement;
+- draws, in each drawn slot, the episodes with replacement;
+- takes the mean over the drawn slots of the mean over the drawn episodes.
+
+Two variants are compared on the same draws:
+- the same seed slots (the k-th seed of each variant, exchangeable);
+- the same episode indices (episode k is the same maze for every variant, so the
+  comparison is paired over mazes).
+
+The 95% interval of the difference is the 2.5th to 97.5th percentile of the replicates.
+With S seeds the seed level has only S^S distinct draws. Three seeds give a coarse,
+wide interval; that is the honest width of three training runs.
+
+**Mutual information** (``mutual_information``). This is the plug-in estimate in bits,
+with the Miller–Madow correction, of two discrete sequences. ``permutation_null`` gives
+what the same estimator reads on the same data when the pairing is broken, which is the
+level a finite sample shows with no dependence at all.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+Samples = Sequence[Sequence[float]] | Sequence[np.ndarray]
+"""Per seed, the per-episode values of one metric."""
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A point estimate and its 95% bootstrap interval."""
+
+    estimate: float
+    low: float
+    high: float
+
+    @property
+    def excludes_zero(self) -> bool:
+        return self.low > 0 or self.high < 0
+
+    def __str__(self) -> str:
+        return f"{self.estimate:+.3f} [{self.low:+.3f}, {self.high:+.3f}]"
+
+
+def _as_matrix(samples: Samples, name: str) -> list[np.ndarray]:
+    seeds = [np.asarray(s, dtype=np.float64) for s in samples]
+    if not seeds:
+        raise ValueError(f"{name}: no seeds to bootstrap")
+    for k, s in enumerate(seeds):
+        if s.ndim != 1 or s.size == 0:
+            raise ValueError(f"{name}: seed {k} has no per-episode values (shape {s.shape})")
+    return seeds
+
+
+def _replicates(
+    a: list[np.ndarray], b: list[np.ndarray] | None, draws: int, rng: np.random.Generator
+) -> np.ndarray:
+    """Replicates of mean(a) (b None) or mean(a) − mean(b), drawn jointly (module docstring)."""
+    slots = len(a)
+    if b is not None and len(b) != slots:
+        raise ValueError(f"paired bootstrap needs as many seeds on both sides: {slots} vs {len(b)}")
+    episodes = [x.size for x in a]
+    if b is not None:
+        for k, (x, y) in enumerate(zip(a, b, strict=True)):
+            if x.size != y.size:
+                raise ValueError(
+                    f"seed slot {k}: {x.size} vs {y.size} episodes; paired episodes need the "
+                    "same evaluation on both sides"
+                )
+    out = np.empty(draws)
+    chosen = rng.integers(0, slots, size=(draws, slots))
+    for d in range(draws):
+        total = 0.0
+        for k in chosen[d]:
+            pick = rng.integers(0, episodes[k], size=episodes[k])
+            total += a[k][pick].mean() - (0.0 if b is None else b[k][pick].mean())
+        out[d] = total / slots
+    return out
+
+
+def _mean_of_means(seeds: list[np.ndarray]) -> float:
+    return float(np.mean([s.mean() for s in seeds]))
+
+
+def bootstrap_mean(samples: Samples, rng: np.random.Generator, draws: int = 2000) -> Interval:
+    """Mean over seeds of the mean over episodes, with its two-level bootstrap interval."""
+    a = _as_matrix(samples, "bootstrap_mean")
+    reps = _replicates(a, None, draws, rng)
+    low, high = np.percentile(reps, [2.5, 97.5])
+    return Interval(_mean_of_means(a), float(low), float(high))
+
+
+def bootstrap_difference(
+    a: Samples, b: Samples, rng: np.random.Generator, draws: int = 2000
+) -> Interval:
+    """mean(a) − mean(b), both means over seeds of means over episodes, with the 95%
+    interval of the paired two-level bootstrap (module docstring).
+
+    Seed slots are paired in order and episodes by index. When the two sides have different
+    numbers of seeds, the first min(S_a, S_b) seeds of each are used.
+    """
+    sa, sb = _as_matrix(a, "bootstrap_difference"), _as_matrix(b, "bootstrap_difference")
+    slots = min(len(sa), len(sb))
+    sa, sb = sa[:slots], sb[:slots]
+    reps = _replicates(sa, sb, draws, rng)
+    low, high = np.percentile(reps, [2.5, 97.5])
+    return Interval(_mean_of_means(sa) - _mean_of_means(sb), float(low), float(high))
+
+
+def bootstrap_seed_difference(
+    a: Sequence[float], b: Sequence[float], rng: np.random.Generator, draws: int = 2000
+) -> Interval:
+    """mean(a) − mean(b) of one number per seed (e.g. a learning curve's mean), redrawing
+    seed slots jointly; the interval is the 2.5th–97.5th percentile."""
+    x, y = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    slots = min(x.size, y.size)
+    if slots == 0:
+        raise ValueError("bootstrap_seed_difference: no seeds")
+    x, y = x[:slots], y[:slots]
+    chosen = rng.integers(0, slots, size=(draws, slots))
+    reps = x[chosen].mean(1) - y[chosen].mean(1)
+    low, high = np.percentile(reps, [2.5, 97.5])
+    return Interval(float(x.mean() - y.mean()), float(low), float(high))
+
+
+def _codes(values: np.ndarray) -> tuple[np.ndarray, int]:
+    """Integer codes 0..K-1 of any discrete values, and K."""
+    uniques, codes = np.unique(values, return_inverse=True)
+    return codes.reshape(-1), len(uniques)
+
+
+def mutual_information(x: Sequence[int] | np.ndarray, y: Sequence[int] | np.ndarray) -> float:
+    """I(X; Y) in bits of paired discrete samples, plug-in with the Miller–Madow correction.
+
+    Each entropy gets its own Miller–Madow correction, (m − 1) / (2 n ln 2) with m the
+    values seen, so I = H(X) + H(Y) − H(X, Y) has the correction
+    (m_X + m_Y − m_XY − 1) / (2 n ln 2). That removes most of the plug-in's upward
+    bias when many symbols are rare. Clipped at 0.
+    """
+    xs, ys = np.asarray(x).reshape(-1), np.asarray(y).reshape(-1)
+    if xs.size != ys.size:
+        raise ValueError(f"mutual_information: {xs.size} x values vs {ys.size} y values")
+    n = xs.size
+    if n == 0:
+        raise ValueError("mutual_information: no samples")
+    cx, kx = _codes(xs)
+    cy, ky = _codes(ys)
+    joint = np.bincount(cx * ky + cy, minlength=kx * ky).astype(np.float64)
+    px = np.bincount(cx, minlength=kx) / n
+    py = np.bincount(cy, minlength=ky) / n
+    pxy = joint / n
+    nz = pxy > 0
+    plug_in = float(np.sum(pxy[nz] * np.log2(pxy[nz] / np.outer(px, py).reshape(-1)[nz])))
+    correction = (kx + ky - int(nz.sum()) - 1) / (2.0 * n * np.log(2.0))
+    return max(0.0, plug_in + correction)
+
+
+def entropy(x: Sequence[int] | np.ndarray) -> float:
+    """H(X) in bits, plug-in with the Miller–Madow correction."""
+    codes, k = _codes(np.asarray(x))
+    if codes.size == 0:
+        raise ValueError("entropy: no samples")
+    p = np.bincount(codes, minlength=k) / codes.size
+    p = p[p > 0]
+    return float(-np.sum(p * np.log2(p)) + (p.size - 1) / (2.0 * codes.size * np.log(2.0)))
+
+
+def permutation_null(
+    x: Sequence[int] | np.ndarray,
+    y: Sequence[int] | np.ndarray,
+    rng: np.random.Generator,
+    draws: int = 20,
+) -> tuple[float, float]:
+    """Mean and maximum of ``mutual_information`` over ``draws`` random pairings of the
+    same samples: what the estimator reads when X and Y are independent."""
+    xs, ys = np.asarray(x).reshape(-1), np.asarray(y).reshape(-1)
+    values = [mutual_information(xs, ys[rng.permutation(ys.size)]) for _ in range(draws)]
+    return float(np.mean(values)), float(np.max(values))

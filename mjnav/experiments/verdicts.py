@@ -1,0 +1,245 @@
+"""The report's verdict on each of the paper's claims, and which seeds are complete.
+
+A claim (``[[claim]]`` of a scenario, ``mjnav.experiments.scenario.ClaimSpec``) is a list
+of comparisons ``a > b`` or ``a < b`` of one metric.
+
+**On an evaluation.** The difference of means over seeds and episodes is bootstrapped
+over both, paired by seed slot and episode
+(``mjnav.experiments.stats.bootstrap_difference``).
+
+**On the training curve.** Each seed's figure is the mean of its periodic evaluations
+(the area under its curve, divided by its length); the difference is bootstrapped over
+seeds only.
+
+A comparison is:
+- *supported* when its 95% interval lies wholly on the claimed side of 0;
+- *contradicted* when it lies wholly on the other side;
+- *not decided* otherwise.
+
+The claim is:
+- **supported** when every comparison is;
+- **contradicted** when any comparison is;
+- **not decided** otherwise.
+
+A verdict drawn before every planned seed is complete says so ("provisional").
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mjnav.experiments.stats import Interval, bootstrap_difference, bootstrap_seed_difference
+
+CLAIM_SEED = 20_240_613
+"""Seed of the bootstrap's generator: a report reads the same intervals every time."""
+
+
+@dataclass(frozen=True)
+class Comparison:
+    a: str
+    op: str
+    b: str
+    seeds: int
+    difference: Interval | None
+    """a − b with its interval; None when a side has no data."""
+    agreeing: int = 0
+    """Seed slots whose own difference has the claimed sign (with three seeds, the seed
+    level of the bootstrap has few distinct draws: this shows how the seeds split)."""
+
+    @property
+    def status(self) -> str:
+        d = self.difference
+        if d is None:
+            return "no data"
+        claimed_up = self.op == ">"
+        if (d.low > 0 and claimed_up) or (d.high < 0 and not claimed_up):
+            return "supported"
+        if (d.high < 0 and claimed_up) or (d.low > 0 and not claimed_up):
+            return "contradicted"
+        return "not decided"
+
+
+def claim_verdict(comparisons: list[Comparison]) -> str:
+    statuses = [c.status for c in comparisons]
+    if "contradicted" in statuses:
+        return "contradicted"
+    if statuses and all(s == "supported" for s in statuses):
+        return "supported"
+    return "not decided"
+
+
+def episode_values(per_seed: dict[int, dict[str, Any]], metric: str) -> list[np.ndarray]:
+    """Per seed (in seed order) the per-episode values of ``metric`` in an evaluation."""
+    out = []
+    for seed in sorted(per_seed):
+        values = per_seed[seed]["metrics"].get(metric, {}).get("values")
+        if values:
+            out.append(np.asarray(values, dtype=np.float64))
+    return out
+
+
+def curve_means(per_seed: dict[int, list[dict[str, float]]], metric: str) -> list[float]:
+    """Per seed (in seed order) the mean of ``metric`` over its periodic evaluations."""
+    out = []
+    for seed in sorted(per_seed):
+        values = [r.get(metric, math.nan) for r in per_seed[seed]]
+        values = [v for v in values if not math.isnan(v)]
+        if values:
+            out.append(float(np.mean(values)))
+    return out
+
+
+def decide(claim: dict[str, Any], curves: dict, evals: dict) -> list[Comparison]:
+    """Every comparison of one claim (a ``ClaimSpec`` as a dict, from scenario.json)."""
+    rng = np.random.default_rng(CLAIM_SEED)
+    metric, source = claim.get("metric", "reward"), claim.get("eval", "")
+    out = []
+    for text in claim.get("compare", []):
+        a, op, b = text.split()
+        difference, seeds = None, 0
+        sign = 1.0 if op == ">" else -1.0
+        agreeing = 0
+        if source:
+            per_variant = evals.get(source, {})
+            xa = episode_values(per_variant.get(a, {}), metric)
+            xb = episode_values(per_variant.get(b, {}), metric)
+            xa, xb = _reference(a, xa, len(xb)), _reference(b, xb, len(xa))
+            seeds = min(len(xa), len(xb))
+            if seeds:
+                difference = bootstrap_difference(xa, xb, rng)
+                agreeing = sum(
+                    sign * (x.mean() - y.mean()) > 0
+                    for x, y in zip(xa[:seeds], xb[:seeds], strict=True)
+                )
+        else:
+            xa, xb = curve_means(curves.get(a, {}), metric), curve_means(curves.get(b, {}), metric)
+            seeds = min(len(xa), len(xb))
+            if seeds:
+                difference = bootstrap_seed_difference(xa, xb, rng)
+                agreeing = sum(
+                    sign * (x - y) > 0 for x, y in zip(xa[:seeds], xb[:seeds], strict=True)
+                )
+        out.append(Comparison(a, op, b, seeds, difference, int(agreeing)))
+    return out
+
+
+def _reference(name: str, values: list[np.ndarray], slots: int) -> list[np.ndarray]:
+    """A baseline is one fixed policy (played once, as seed 0): it stands in every seed
+    slot of the other side, so only its episodes are redrawn."""
+    if name.startswith("baseline-") and len(values) == 1 and slots > 1:
+        return values * slots
+    return values
+
+
+def claims_section(meta: dict[str, Any], curves: dict, evals: dict, complete: int) -> list[str]:
+    """The "Claims" section: one table row per comparison and a verdict per claim.
+
+    ``complete``: seeds complete for every variant (a verdict on fewer than planned is
+    provisional).
+    """
+    claims = meta.get("claims") or []
+    if not claims:
+        return []
+    planned = len(meta.get("seeds_planned") or meta.get("seeds") or [])
+    lines = ["## Claims", "",
+             "Each comparison is a difference of means (a − b) with its 95% bootstrap "
+             "interval: over seeds and episodes, paired by seed slot and maze, on an "
+             "evaluation; over seeds, on a training curve (each seed's mean over its periodic "
+             "evaluations). A claim is supported when every interval lies on its side of 0, "
+             "contradicted when one lies on the other side, and not decided otherwise "
+             "(mjnav.experiments.verdicts).", ""]  # fmt: skip
+    if complete < planned:
+        lines += [f"**Provisional:** {complete} of {planned} planned seeds are complete for "
+                  "every variant.", ""]  # fmt: skip
+    lines += ["| claim | on | comparison | seeds | a − b [95% CI] | seeds agreeing | comparison "
+              "| verdict |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for claim in claims:
+        comparisons = decide(claim, curves, evals)
+        verdict = claim_verdict(comparisons)
+        on = f"{claim.get('metric', 'reward')}, " + (
+            f"eval `{claim['eval']}`" if claim.get("eval") else "training curve"
+        )
+        for k, c in enumerate(comparisons):
+            cells = [f"**{claim['name']}**" if k == 0 else "", on if k == 0 else "",
+                     f"{c.a} {c.op} {c.b}", str(c.seeds),
+                     str(c.difference) if c.difference else "–",
+                     f"{c.agreeing} of {c.seeds}", c.status,
+                     f"**{verdict}**" if k == 0 else ""]  # fmt: skip
+            lines.append("| " + " | ".join(cells) + " |")
+    lines.append("")
+    texts = [f"- **{c['name']}**: {c['text']}" for c in claims if c.get("text")]
+    if texts:
+        lines += ["The claims, in the paper's words:", "", *texts, ""]
+    return lines
+
+
+def seed_status(directory: Path, total_steps: int | None) -> str:
+    """``done``, ``training (step s of S)`` or ``not started`` for one seed's directory."""
+    if (directory / "train_done.json").exists():
+        return "done"
+    if (directory / "checkpoint.pt").exists():
+        step = _last_step(directory / "metrics.csv")
+        of = f" of {total_steps:,}" if total_steps else ""
+        return f"training (step {step:,}{of})" if step is not None else "training"
+    return "not started"
+
+
+def _last_step(path: Path) -> int | None:
+    if not path.exists():
+        return None
+    lines = [line for line in path.read_text().splitlines() if line.strip()]
+    if len(lines) < 2:
+        return None
+    header = lines[0].split(",")
+    if "step" not in header:
+        return None
+    try:
+        return int(float(lines[-1].split(",")[header.index("step")]))
+    except (ValueError, IndexError):
+        return None
+
+
+def completeness(run_dir: Path, meta: dict[str, Any]) -> tuple[list[str], int]:
+    """The "Seeds" section (what is trained and evaluated, per variant and seed) and the
+    number of seeds complete, in order, for every variant."""
+    variants = meta.get("variants") or []
+    seeds = meta.get("seeds_planned") or meta.get("seeds") or []
+    if not variants or not seeds:
+        return [], 0
+    trained = run_dir
+    if meta.get("train_from"):
+        source = Path(meta["train_from"])
+        trained = source if source.is_absolute() or source.exists() else run_dir.parent / source
+    evals = meta.get("evals") or []
+    steps = meta.get("total_steps") or {}
+    lines = ["## Seeds", "",
+             f"Planned: seeds {', '.join(map(str, seeds))} of every variant"
+             + (f"; policies trained in `{meta['train_from']}`" if meta.get("train_from") else "")
+             + ". A seed is complete when it is trained and every evaluation is written.", "",
+             "| variant | " + " | ".join(f"seed {s}" for s in seeds) + " |",
+             "|---|" + "---|" * len(seeds)]  # fmt: skip
+    complete_upto = len(seeds)
+    for v in variants:
+        cells = []
+        for k, s in enumerate(seeds):
+            status = seed_status(trained / v / f"seed_{s}", steps.get(v))
+            done = [e for e in evals if (run_dir / v / f"seed_{s}" / "eval" / f"{e}.json").exists()]
+            if status == "done":
+                status = "complete" if len(done) == len(evals) else (
+                    f"trained, {len(done)} of {len(evals)} evaluations")  # fmt: skip
+            if status != "complete":
+                complete_upto = min(complete_upto, k)
+            cells.append(status)
+        lines.append(f"| {v} | " + " | ".join(cells) + " |")
+    return lines + [""], complete_upto
+
+
+def read_meta(run_dir: Path) -> dict[str, Any]:
+    path = run_dir / "scenario.json"
+    return json.loads(path.read_text()) if path.exists() else {}

@@ -1,0 +1,95 @@
+"""The bootstrap and mutual-information estimates behind the paper's verdicts."""
+
+import numpy as np
+import pytest
+
+from mjnav.experiments.stats import (
+    bootstrap_difference,
+    bootstrap_mean,
+    bootstrap_seed_difference,
+    entropy,
+    mutual_information,
+    permutation_null,
+)
+
+
+def seeds(rng, means, episodes=400, sd=0.5):
+    return [rng.normal(m, sd, episodes) for m in means]
+
+
+def test_bootstrap_difference_finds_a_real_difference_and_not_a_false_one():
+    rng = np.random.default_rng(0)
+    a, b = seeds(rng, [1.0, 1.05, 0.95]), seeds(rng, [0.7, 0.75, 0.65])
+    d = bootstrap_difference(a, b, np.random.default_rng(1))
+    assert d.low > 0.15 and d.high < 0.45 and d.excludes_zero
+    assert d.estimate == pytest.approx(
+        np.mean([x.mean() for x in a]) - np.mean([x.mean() for x in b])
+    )
+    same = bootstrap_difference(a, seeds(rng, [1.0, 1.05, 0.95]), np.random.default_rng(2))
+    assert same.low < 0 < same.high and not same.excludes_zero
+
+
+def test_pairing_by_episode_removes_the_mazes_shared_variation():
+    rng = np.random.default_rng(3)
+    maze = rng.normal(0, 1.0, 500)  # the same hard and easy mazes for both variants
+    a = [maze + 0.1 + rng.normal(0, 0.1, 500) for _ in range(3)]
+    b = [maze + rng.normal(0, 0.1, 500) for _ in range(3)]
+    paired = bootstrap_difference(a, b, np.random.default_rng(4))
+    unpaired = bootstrap_difference(
+        a, [x[rng.permutation(500)] for x in b], np.random.default_rng(4)
+    )
+    assert paired.excludes_zero and paired.low > 0.05
+    assert (paired.high - paired.low) < 0.5 * (unpaired.high - unpaired.low)
+
+
+def test_the_seed_level_is_resampled():
+    rng = np.random.default_rng(5)
+    # Seeds disagree strongly: the interval must be wide even with many episodes.
+    a, b = (
+        seeds(rng, [1.5, 0.5, 1.0], episodes=2000, sd=0.1),
+        seeds(rng, [1.0, 1.0, 1.0], 2000, 0.1),
+    )
+    d = bootstrap_difference(a, b, np.random.default_rng(6))
+    assert d.low < 0 < d.high
+    m = bootstrap_mean(a, np.random.default_rng(7))
+    assert m.low < 0.8 and m.high > 1.2 and m.estimate == pytest.approx(1.0, abs=0.01)
+
+
+def test_bootstrap_errors_name_the_problem():
+    rng = np.random.default_rng(0)
+    with pytest.raises(ValueError, match="no seeds"):
+        bootstrap_mean([], rng)
+    with pytest.raises(ValueError, match="seed 1 has no per-episode values"):
+        bootstrap_mean([[1.0], []], rng)
+    with pytest.raises(ValueError, match="10 vs 12 episodes"):
+        bootstrap_difference([np.ones(10)], [np.ones(12)], rng)
+
+
+def test_seed_difference():
+    d = bootstrap_seed_difference([2.0, 2.1, 1.9], [1.0, 1.1, 0.9], np.random.default_rng(0))
+    assert d.estimate == pytest.approx(1.0) and d.low > 0.8 and d.high < 1.2
+    mixed = bootstrap_seed_difference([2.0, 0.0, 1.0], [1.0, 1.0, 1.0], np.random.default_rng(0))
+    assert mixed.low < 0 < mixed.high
+
+
+def test_mutual_information_of_known_distributions():
+    rng = np.random.default_rng(0)
+    x = rng.integers(0, 4, 50_000)
+    assert mutual_information(x, x) == pytest.approx(2.0, abs=0.01)  # H of 4 uniform symbols
+    assert mutual_information(x, rng.integers(0, 4, 50_000)) < 0.001
+    # A noisy binary channel: flip 10% → 1 − H(0.1) = 0.531 bits.
+    bit = rng.integers(0, 2, 100_000)
+    noisy = np.where(rng.random(100_000) < 0.1, 1 - bit, bit)
+    assert mutual_information(bit, noisy) == pytest.approx(0.531, abs=0.01)
+    assert entropy(x) == pytest.approx(2.0, abs=0.01)
+
+
+def test_the_correction_and_the_null_handle_many_rare_symbols():
+    rng = np.random.default_rng(1)
+    x, y = rng.integers(0, 512, 4000), rng.integers(0, 4, 4000)  # independent
+    corrected = mutual_information(x, y)
+    null_mean, null_max = permutation_null(x, y, np.random.default_rng(2), draws=10)
+    assert corrected < 0.2  # the plug-in alone reads ~0.27 bits here
+    assert corrected <= null_max + 0.05 and null_mean < 0.2
+    with pytest.raises(ValueError, match="3 x values vs 2 y values"):
+        mutual_information([1, 2, 3], [1, 2])

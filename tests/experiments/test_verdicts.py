@@ -1,0 +1,242 @@
+"""The paper's claims decided in the report, the seeds table, channel evaluations,
+the probes phase and scenarios that evaluate another scenario's policies."""
+
+import json
+
+import numpy as np
+import pytest
+
+from mjnav.cli import main
+from mjnav.experiments.scenario import load_scenario
+from mjnav.experiments.stats import Interval
+from mjnav.experiments.verdicts import (
+    Comparison,
+    claim_verdict,
+    claims_section,
+    completeness,
+    decide,
+)
+from mjnav.world.config import ConfigError
+
+
+def test_comparison_status_follows_the_interval_and_the_operator():
+    up = Comparison("a", ">", "b", 3, Interval(0.2, 0.1, 0.3))
+    assert up.status == "supported"
+    assert Comparison("a", "<", "b", 3, Interval(0.2, 0.1, 0.3)).status == "contradicted"
+    assert Comparison("a", ">", "b", 3, Interval(0.1, -0.1, 0.3)).status == "not decided"
+    assert Comparison("a", ">", "b", 0, None).status == "no data"
+    undecided = Comparison("a", ">", "c", 3, Interval(0.0, -0.1, 0.1))
+    against = Comparison("a", ">", "c", 3, Interval(-0.2, -0.3, -0.1))
+    assert claim_verdict([up, up]) == "supported"
+    assert claim_verdict([up, undecided]) == "not decided"
+    assert claim_verdict([up, undecided, against]) == "contradicted"
+
+
+def evaluation(means, episodes=300, seed=0, sd=0.3):
+    """variant → seed → eval JSON with per-episode reward values around each mean."""
+    rng = np.random.default_rng(seed)
+    return {v: {s: {"metrics": {"reward": {"values": list(rng.normal(m, sd, episodes))}}}
+                for s, m in enumerate(ms)} for v, ms in means.items()}  # fmt: skip
+
+
+def test_claims_on_an_evaluation_and_on_curves():
+    evals = {"d": evaluation({"mlp": [1.5, 1.6, 1.55], "none": [1.0, 1.1, 1.05],
+                              "rgae": [1.5, 1.0, 1.6]})}  # fmt: skip
+    evals["d"]["baseline-random"] = {0: evaluation({"r": [0.5]})["r"][0]}
+    curves = {v: {s: [{"step": 1.0, "reward": m}, {"step": 2.0, "reward": m + 0.1}]
+                  for s, m in enumerate(ms)}
+              for v, ms in {"mlp": [1.0, 1.1, 1.2], "none": [1.5, 1.6, 1.7]}.items()}  # fmt: skip
+    claims = [
+        {"name": "abstraction", "eval": "d", "metric": "reward",
+         "compare": ["mlp > none", "mlp > baseline-random"]},
+        {"name": "rgae", "eval": "d", "metric": "reward", "compare": ["rgae > none"]},
+        {"name": "curve", "eval": "", "metric": "reward", "compare": ["mlp > none"]},
+    ]  # fmt: skip
+    got = [claim_verdict(decide(c, curves, evals)) for c in claims]
+    assert got == ["supported", "not decided", "contradicted"]
+    baseline = decide(claims[0], curves, evals)[1]
+    assert baseline.seeds == 3 and baseline.agreeing == 3  # the baseline stands in every slot
+    text = "\n".join(claims_section({"claims": claims, "seeds_planned": [0, 1, 2, 3]},
+                                    curves, evals, complete=3))  # fmt: skip
+    assert "**Provisional:** 3 of 4 planned seeds" in text
+    assert "| **abstraction** | reward, eval `d` | mlp > none | 3 |" in text
+    assert "**contradicted**" in text and "training curve" in text
+    assert claims_section({}, curves, evals, 0) == []
+
+
+def test_the_seeds_table_says_what_is_complete(tmp_path):
+    meta = {"variants": ["a", "b"], "seeds_planned": [0, 1], "evals": ["d"],
+            "total_steps": {"a": 1000, "b": 1000}}  # fmt: skip
+    for v, s in (("a", 0), ("a", 1), ("b", 0)):
+        d = tmp_path / v / f"seed_{s}"
+        (d / "eval").mkdir(parents=True)
+        (d / "checkpoint.pt").write_bytes(b"")
+        (d / "metrics.csv").write_text("step,reward\n250,1.0\n500,1.2\n")
+    for v, s in (("a", 0), ("a", 1), ("b", 0)):
+        if (v, s) != ("a", 1):
+            (tmp_path / v / f"seed_{s}" / "train_done.json").write_text("{}")
+    (tmp_path / "a" / "seed_0" / "eval" / "d.json").write_text("{}")
+    lines, complete = completeness(tmp_path, meta)
+    table = "\n".join(lines)
+    assert "| a | complete | training (step 500 of 1,000) |" in table
+    assert "| b | trained, 0 of 1 evaluations | not started |" in table
+    assert complete == 0  # b's seed 0 lacks its evaluation
+    (tmp_path / "b" / "seed_0" / "eval" / "d.json").write_text("{}")
+    assert completeness(tmp_path, meta)[1] == 1
+
+
+TWO = """
+# two: a test scenario with channel evaluations, probes and claims
+[scenario]
+name = "two"
+seeds = [0, 1]
+
+[env]
+size = 7
+density = 0.1
+max_steps = 20
+comm_bits = 2
+
+[policy]
+abstractor = "mlp"
+encoder_layers = 1
+hidden = 8
+core = "none"
+share_parameters = true
+
+[train]
+workers = 1
+envs_per_worker = 2
+t_max = 5
+total_steps = 40
+eval_every = 20
+eval_episodes = 2
+
+[[variant]]
+name = "mlp"
+
+[[variant]]
+name = "none"
+policy = { abstractor = "none" }
+
+[[eval]]
+name = "d"
+episodes = 6
+baselines = ["random"]
+
+[[eval]]
+name = "d_zero"
+episodes = 6
+channel = "zero"
+
+[[eval]]
+name = "d_shuffle"
+episodes = 6
+channel = "shuffle"
+
+[analysis]
+episodes = 3
+
+[[claim]]
+name = "abstraction_helps"
+text = "MLP above none."
+compare = ["mlp > none", "mlp > baseline-random"]
+eval = "d"
+
+[[claim]]
+name = "curve"
+compare = ["mlp > none"]
+metric = "timeout"
+
+[report]
+curves = ["reward"]
+"""
+
+LATER = """
+# later: evaluates two's policies elsewhere
+[scenario]
+name = "later"
+seeds = [0, 1]
+train_from = "two"
+
+[env]
+size = 7
+density = 0.1
+max_steps = 20
+comm_bits = 2
+
+[policy]
+abstractor = "mlp"
+encoder_layers = 1
+hidden = 8
+core = "none"
+share_parameters = true
+
+[[variant]]
+name = "mlp"
+
+[[eval]]
+name = "dense"
+episodes = 5
+env = { density = 0.3 }
+
+[report]
+curves = []
+"""
+
+
+@pytest.mark.parametrize(
+    ("edit", "match"),
+    [
+        (('channel = "zero"', 'channel = "loud"'), "channel='loud' is invalid"),
+        (('"mlp > none", "mlp', '"mlp >> none", "mlp'), "compare entry 'mlp >> none'"),
+        (('"mlp > none", "mlp', '"mlp > nobody", "mlp'), "names 'nobody'"),
+        (('eval = "d"', 'eval = "e"'), "eval 'e' is not one of"),
+        (('metric = "timeout"', 'metric = "joy"'), "metric='joy' is invalid"),
+        (("episodes = 3", "episodes = -1"), "episodes=-1 is invalid"),
+        (("[analysis]", '[analysis]\nvariants = ["x"]'), r"variants \['x'\]"),
+    ],
+)
+def test_bad_claims_channels_and_analyses_are_named(tmp_path, edit, match):
+    path = tmp_path / "two.toml"
+    path.write_text(TWO.replace(*edit))
+    with pytest.raises(ConfigError, match=match):
+        load_scenario(path)
+
+
+def test_channel_evaluations_probes_claims_and_a_scenario_on_its_policies(tmp_path, capsys):
+    (tmp_path / "two.toml").write_text(TWO)
+    (tmp_path / "later.toml").write_text(LATER)
+    runs = tmp_path / "runs"
+    # Fig. 3's pattern: evaluating policies that are not trained yet is one clear line.
+    assert main(["run", str(tmp_path / "later.toml"), "--out", str(runs / "later")]) == 2
+    err = capsys.readouterr().err
+    assert "run `mjnav run two` first" in err and len(err.strip().splitlines()) == 1
+    assert main(["run", str(tmp_path / "two.toml"), "--out", str(runs / "two"), "--quiet"]) == 0
+    log = capsys.readouterr().out
+    assert log.index("mlp seed 0: starting") < log.index("none seed 0: starting") \
+        < log.index("mlp seed 1: starting")  # seed by seed  # fmt: skip
+    zero = json.loads((runs / "two" / "mlp" / "seed_1" / "eval" / "d_zero.json").read_text())
+    assert zero["channel"] == "zero" and len(zero["metrics"]["reward"]["values"]) == 6
+    probes = json.loads((runs / "two" / "mlp" / "seed_0" / "analysis" / "probes.json").read_text())
+    assert probes["channel"]["samples_sent"] > 0 and probes["abstraction"]["observations"] > 0
+    none = json.loads((runs / "two" / "none" / "seed_0" / "analysis" / "probes.json").read_text())
+    assert none["abstraction"] is None and none["channel"] is not None
+    report = (runs / "two" / "report.md").read_text()
+    for section in ("## Seeds", "## Claims", "## Is the channel used?",
+                    "## What does abstraction keep?"):  # fmt: skip
+        assert section in report
+    assert "| mlp | complete | complete |" in report and "Provisional" not in report
+    assert "| **abstraction_helps** | reward, eval `d` | mlp > none | 2 |" in report
+    assert "zero (`d_zero` vs `d`)" in report and "I(received; next move)" in report
+    assert (runs / "two" / "plots" / "abstraction_mlp.png").stat().st_size > 1000
+    # The later scenario trains nothing and writes its evaluations in its own directory.
+    assert main(["run", str(tmp_path / "later.toml"), "--out", str(runs / "later"), "--quiet"]) == 0
+    assert "[train]" not in capsys.readouterr().out
+    dense = json.loads((runs / "later" / "mlp" / "seed_1" / "eval" / "dense.json").read_text())
+    assert (
+        dense["env"]["density"] == 0.3
+        and not (runs / "later" / "mlp" / "seed_1" / "checkpoint.pt").exists()
+    )
+    later = (runs / "later" / "report.md").read_text()
+    assert "policies trained in `two`" in later and "| mlp | complete | complete |" in later

@@ -1,0 +1,145 @@
+"""Channel interventions at test time, and the channel and abstraction probes."""
+
+import numpy as np
+import pytest
+import torch
+
+from learners.evaluation.batch import StepRecord, evaluate_batch, intervene
+from learners.evaluation.probes import AbstractionProbe, ChannelProbe, goal_direction
+from learners.networks.policy import PolicyOutput, make_policies, set_greedy
+from learners.training.config import TrainSpec
+from mjnav.envs.batch import BatchObs
+from mjnav.world.config import NavConfig
+from mjnav.world.tiles import Tile
+
+CONFIG = NavConfig(size=7, density=0.15, max_steps=20, comm_bits=3)
+
+
+def policies(abstractor="none", config=CONFIG, seed=0):
+    torch.manual_seed(seed)
+    spec = TrainSpec.build(config, {"abstractor": abstractor, "encoder_layers": 1, "hidden": 8,
+                                    "core": "none", "share_parameters": True})  # fmt: skip
+    return make_policies(spec.policy).eval(), spec
+
+
+def recorded(models, channel, rng=None, episodes=6):
+    steps = []
+    evaluate_batch(models, CONFIG, episodes, seed=3, generator=torch.Generator().manual_seed(0),
+                   channel=channel, rng=rng, recorder=steps.append)  # fmt: skip
+    return steps
+
+
+def test_zeroed_messages_reach_the_policy_as_zeros_and_change_what_it_does():
+    models, _ = policies()
+    intact = recorded(models, "intact")
+    zero = recorded(models, "zero")
+    assert any(s.obs.messages[s.steps > 0].any() for s in intact)  # messages do flow
+    assert all(not s.obs.messages.any() for s in zero)
+    # The policy reads its messages: its move logits change once they are gone (the
+    # sampled moves may not, as both runs draw from the same generator).
+    assert torch.equal(intact[0].outputs[0].move_logits, zero[0].outputs[0].move_logits)
+    assert not torch.equal(intact[1].outputs[0].move_logits, zero[1].outputs[0].move_logits)
+
+
+def test_shuffle_permutes_messages_across_the_copies_of_a_step():
+    obs = BatchObs(np.zeros((5, 2, 3, 3), np.int8),
+                   np.arange(5 * 2 * 1 * 3, dtype=np.uint8).reshape(5, 2, 1, 3), None)  # fmt: skip
+    out = intervene(obs, "shuffle", np.random.default_rng(0))
+    assert sorted(map(bytes, out.messages)) == sorted(map(bytes, obs.messages))
+    assert not np.array_equal(out.messages, obs.messages)
+    assert np.array_equal(out.tiles, obs.tiles)
+    assert intervene(obs, "intact", None) is obs
+    with pytest.raises(ValueError, match="needs a numpy Generator"):
+        intervene(obs, "shuffle", None)
+    models, _ = policies()
+    with pytest.raises(ValueError, match="channel='loud' is invalid"):
+        evaluate_batch(models, CONFIG, 2, channel="loud")
+
+
+def test_interventions_are_reproducible_and_intact_is_the_default():
+    models, _ = policies()
+    run = lambda **kw: evaluate_batch(models, CONFIG, 8, seed=3,  # noqa: E731
+                                      generator=torch.Generator().manual_seed(0), **kw)  # fmt: skip
+    assert run() == run(channel="intact")
+    assert run(channel="shuffle", rng=np.random.default_rng(1)) == run(
+        channel="shuffle", rng=np.random.default_rng(1)
+    )
+
+
+def _record(symbols, tiles, positions, goals, moves, received, steps):
+    outputs = [PolicyOutput(torch.zeros(len(steps), 4), torch.zeros(len(steps)), None,
+                            torch.tensor(0.0), message_symbol=torch.as_tensor(s))
+               for s in symbols]  # fmt: skip
+    obs = BatchObs(tiles, received, None)
+    n = len(steps)
+    return StepRecord(np.arange(n), obs, outputs, moves, positions, goals,
+                      np.zeros((n, 2), bool), steps)  # fmt: skip
+
+
+def test_channel_probe_measures_a_symbol_that_names_the_goal_in_view():
+    rng = np.random.default_rng(0)
+    probe = ChannelProbe(NavConfig(size=7, comm_bits=1))
+    for _ in range(50):
+        n = 40
+        tiles = np.zeros((n, 2, 7, 7), np.int8)
+        seen = rng.random((n, 2)) < 0.3
+        tiles[:, :, 0, 0] = np.where(seen, Tile.GOAL, Tile.FLOOR)
+        symbols = [seen[:, 0].astype(np.int64), rng.integers(0, 2, n)]  # agent 1 babbles
+        moves = rng.integers(0, 4, (n, 2))
+        # The receiver's move copies the message it got (bit 0 of its one sender).
+        received = rng.integers(0, 2, (n, 2, 1, 1)).astype(np.uint8)
+        moves[:, 1] = received[:, 1, 0, 0]
+        probe(_record(symbols, tiles, rng.integers(0, 7, (n, 2, 2)), rng.integers(0, 7, (n, 2)),
+                      moves, received, np.ones(n, np.int64)))  # fmt: skip
+    summary = probe.summary(np.random.default_rng(1), null_draws=5)
+    # Pooled over both senders, P(symbol 1 | goal seen) = 0.75 and P(1 | not seen) = 0.25,
+    # P(1) = 0.4: I = H(0.4) − H(0.25) = 0.971 − 0.811 = 0.160 bits.
+    assert summary["mi_symbol_goal_in_view"]["bits"] == pytest.approx(0.160, abs=0.02)
+    assert summary["mi_symbol_goal_in_view"]["null_mean"] < 0.01
+    # Receiver 1 moves by its message, receiver 0 at random over 4 moves: pooled,
+    # I = H(M) − H(M | R) = 1.811 − 1.549 = 0.262 bits.
+    assert summary["mi_received_next_move"]["bits"] == pytest.approx(0.262, abs=0.03)
+    assert summary["symbols_used"] == 2
+
+
+def test_goal_direction_codes_the_compass():
+    positions = np.array([[3, 3], [3, 3], [1, 5], [5, 1], [3, 3]])
+    goals = np.array([[3, 3], [0, 3], [3, 3], [3, 3], [6, 6]])
+    assert goal_direction(positions, goals).tolist() == [4, 1, 6, 2, 8]
+
+
+def test_abstraction_probe_counts_what_a_forced_abstractor_drops():
+    models, spec = policies("mlp")
+    scorer = models[0].perception.abstractor.out
+    with torch.no_grad():
+        scorer.weight.zero_()
+        scorer.bias.fill_(-50.0)  # every keep score negative: greedy keeps no scored edge
+    set_greedy(models, True)
+    with AbstractionProbe(list(models), CONFIG, spec.policy.relations) as probe:
+        evaluate_batch(models, CONFIG, 4, seed=3, greedy=True, recorder=probe)
+    summary = probe.summary()
+    views = summary["observations"]
+    assert views > 0 and summary["nodes_removed_histogram"][48] == views  # all but its own
+    assert summary["nodes_kept_fraction"]["self"] == 1.0
+    assert summary["nodes_kept_fraction"]["floor"] == 0.0
+    assert summary["edges_kept_overall"] == 0.0
+    assert summary["example"] is None or summary["example"]["removed"] == 48
+    with torch.no_grad():
+        scorer.bias.fill_(50.0)  # keep everything
+    with AbstractionProbe(list(models), CONFIG, spec.policy.relations) as probe:
+        evaluate_batch(models, CONFIG, 4, seed=3, greedy=True, recorder=probe)
+    summary = probe.summary()
+    assert summary["edges_kept_overall"] == 1.0 and summary["nodes_removed_mean"] == 0.0
+    assert set(summary["edges_kept_fraction"].values()) == {1.0}
+    # The hooks are gone after the block: nothing more is counted.
+    evaluate_batch(models, CONFIG, 2, seed=3, greedy=True)
+    assert probe.summary()["observations"] == summary["observations"]
+
+
+def test_probes_refuse_what_the_policy_lacks():
+    with pytest.raises(ValueError, match="comm_bits is 0"):
+        ChannelProbe(NavConfig(size=7))
+    torch.manual_seed(0)
+    flat = make_policies(TrainSpec.build(CONFIG, {"encoder": "flat", "abstractor": "none"}).policy)
+    with pytest.raises(ValueError, match="no graph abstractor"):
+        AbstractionProbe(list(flat), CONFIG, "all14")
