@@ -1,12 +1,8 @@
 #!/usr/bin/env bash
-# The reduced runs behind results/: every scenario, in order, on this machine's 2 cores.
-# Reduced: 9×9 mazes (128-step episodes) instead of 15×15 (1024), 100k training steps
-# per run (40k for Fig. 4 and 5, for want of time), lr 1e-3 instead of the paper's
-# 1e-4, one seed; see results/README.md. Rerunning skips what is done.
+# The runs behind results/: every scenario, in order, on this machine's 2 cores
+# (see results/README.md). Rerunning skips what is done.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-S="--set env.size=9 --set env.max_steps=128 --set train.lr=0.001 --quiet"
-R="$S --total-steps 100000"
 copy() {  # copy a run's report and plots (not checkpoints or videos) into results/
   mkdir -p "results/$2/plots"
   cp "runs/$1/report.md" "results/$2/report.md"
@@ -34,9 +30,13 @@ mjnav run sim2grid_finetune --set train.minutes=15 \
 mjnav run sim2grid_finetune --set 'scenario.physics={ preset = "realistic", preset_level = 1.0 }' \
   --set 'scenario.description="The sim2grid policy fine-tuned for 4 minutes in MuJoCo under the realistic preset at level 1, evaluated on the grid and at levels 1, 4 and 5."' \
   --out runs/sim2grid_finetune_level1 --quiet && copy sim2grid_finetune_level1 sim2grid_finetune_level1
-# The reduced runs of issue 4 (before the learning recipe of issue 9).
-mjnav run paper_fig2_abstraction $R --episodes 200 && copy paper_fig2_abstraction paper_fig2_abstraction
-mjnav run paper_fig3_generalization $R --episodes 300 --out runs/paper_fig2_abstraction \
-  && copy paper_fig2_abstraction paper_fig3_generalization
-mjnav run paper_fig4_relations $S --total-steps 40000 --episodes 200 && copy paper_fig4_relations paper_fig4_relations
-mjnav run paper_fig5_comm $S --total-steps 40000 --episodes 200 && copy paper_fig5_comm paper_fig5_comm
+# Issue 12: the paper's figures at the paper's setting (15×15, density 0.15, 2 robots,
+# 7×7 view, 1024 steps), 3 seeds per variant, 2M decision steps per run on learning_target's
+# recipe (scenarios/paper_fig2_abstraction.toml says why). On 2 cores: Fig. 2 about
+# 75 min per seed (4 h), Fig. 4 about 45 min per seed, Fig. 5 about 95 min per seed; Fig. 3
+# only evaluates Fig. 2's policies. Every command resumes what an earlier sitting left
+# unfinished; to commit a figure part-way, `mjnav report runs/<name>` and copy it.
+mjnav run paper_fig2_abstraction --quiet && copy paper_fig2_abstraction paper_fig2_abstraction
+mjnav run paper_fig3_generalization --quiet && copy paper_fig3_generalization paper_fig3_generalization
+mjnav run paper_fig4_relations --quiet && copy paper_fig4_relations paper_fig4_relations
+mjnav run paper_fig5_comm --quiet && copy paper_fig5_comm paper_fig5_comm

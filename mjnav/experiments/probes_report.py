@@ -3,7 +3,7 @@
 **The channel's worth.** Every evaluation with ``channel = "zero"`` or ``"shuffle"`` is
 set beside the intact evaluation of the same setting (same backend, env and episodes).
 The drop, intact − intervened, is bootstrapped over seeds and episodes, paired by maze
-(``mjnav.experiments.stats.bootstrap_difference``).
+(``mjnav.experiments.stats.bootstrap_difference``) on the episodes both played.
 
 **What the symbols carry.** This comes from each seed's ``analysis/probes.json``
 (``learners.evaluation.probes``). It gives the mutual information between a sender's
@@ -41,8 +41,17 @@ def read_probes(run_dir: Path) -> dict[str, dict[int, dict[str, Any]]]:
 
 
 def _setting(meta: dict[str, Any]) -> tuple:
+    """What must match between an intervened evaluation and its intact reference (the
+    episode count need not: both start at the same maze seed, and the drop pairs their
+    common first episodes)."""
     return (meta.get("backend"), json.dumps(meta.get("env", {}), sort_keys=True),
-            meta.get("episodes"), meta.get("seed"), meta.get("greedy"))  # fmt: skip
+            meta.get("seed"), meta.get("greedy"))  # fmt: skip
+
+
+def common_episodes(a: list[np.ndarray], b: list[np.ndarray]) -> tuple[list, list]:
+    """Each seed slot cut to the episodes both sides played (the first ones)."""
+    n = [min(x.size, y.size) for x, y in zip(a, b, strict=False)]
+    return [x[:k] for x, k in zip(a, n, strict=False)], [y[:k] for y, k in zip(b, n, strict=False)]
 
 
 def _first(per_variant: dict[str, dict[int, dict[str, Any]]]) -> dict[str, Any]:
@@ -72,6 +81,7 @@ def channel_section(evals: dict, probes: dict) -> list[str]:
                 if not a or not b:
                     cells.append("–")
                     continue
+                a, b = common_episodes(a, b)
                 mean_b = float(np.mean([x.mean() for x in b]))
                 drop = bootstrap_difference(a, b, rng)
                 cells.append(f"{mean_b:.3f} (drop {drop})")

@@ -50,19 +50,26 @@ def seed_dir(out: Path, variant: Variant, seed: int) -> Path:
     return out / variant.name / f"seed_{seed}"
 
 
-def trained_root(scenario: Scenario, out: Path) -> Path:
-    """Where the scenario's trained policies live: ``out`` itself, or with
-    ``[scenario] train_from`` that scenario's run directory (beside ``out``)."""
-    source = scenario.header.train_from
-    if not source:
-        return out
+def beside(out: Path, source: str) -> Path:
+    """``source`` as a path: absolute or existing as given, else beside ``out``."""
     path = Path(source)
     return path if path.is_absolute() or path.exists() else out.parent / source
 
 
+def reused_from(scenario: Scenario, variant: Variant) -> str:
+    """The run (``[scenario] train_from``) or run/variant (``policies``) whose trained
+    policies ``variant`` uses; "" when this scenario trains it."""
+    if variant.policies:
+        return variant.policies
+    if scenario.header.train_from:
+        return f"{scenario.header.train_from}/{variant.name}"
+    return ""
+
+
 def policy_dir(scenario: Scenario, out: Path, variant: Variant, seed: int) -> Path:
     """The directory of one trained policy (its ``checkpoint.pt``)."""
-    return seed_dir(trained_root(scenario, out), variant, seed)
+    source = reused_from(scenario, variant)
+    return beside(out, source) / f"seed_{seed}" if source else seed_dir(out, variant, seed)
 
 
 def run_scenario(
@@ -81,7 +88,7 @@ def run_scenario(
     # figure produced over several sittings compares like with like at every stage.
     for seed in seeds:
         for variant in scenario.variants:
-            if scenario.header.train_from:
+            if reused_from(scenario, variant):
                 require_trained(scenario, variant, seed, out)
             else:
                 train_phase(scenario, variant, seed, out, budget, log, quiet)
@@ -127,14 +134,20 @@ def train_phase(scenario, variant, seed, out, budget, log, quiet) -> None:
 
 
 def require_trained(scenario: Scenario, variant: Variant, seed: int, out: Path) -> None:
-    """With ``train_from``: the policy must be trained there; else one clear error."""
+    """A reused policy must be trained where it comes from (else one clear error); its
+    training curve is copied here, for the report."""
     directory = policy_dir(scenario, out, variant, seed)
     if not (directory / "train_done.json").exists():
-        source = scenario.header.train_from
+        run = reused_from(scenario, variant).split("/")[0]
         raise UserError(
-            f"{scenario.name} evaluates the policies of {source!r}, but {variant.name} seed "
-            f"{seed} is not trained in {str(directory)!r}: run `mjnav run {source}` first"
+            f"{scenario.name} uses the policies of {run!r}, but {variant.name} seed {seed} is "
+            f"not trained in {str(directory)!r}: run `mjnav run {run}` first"
         )
+    curve = directory / "metrics.csv"
+    if variant.policies and curve.exists():
+        here = seed_dir(out, variant, seed)
+        here.mkdir(parents=True, exist_ok=True)
+        (here / "metrics.csv").write_bytes(curve.read_bytes())
 
 
 def analysis_phase(scenario, variant, seed, out, budget, log) -> None:
@@ -278,6 +291,9 @@ def _write_meta(
         "evals": [e.name for e in scenario.evals],
         "claims": [asdict(c) for c in scenario.claims],
         "seeds_planned": list(seeds),
+        "policies": {
+            v.name: reused_from(scenario, v) for v in scenario.variants if reused_from(scenario, v)
+        },  # fmt: skip
         "total_steps": {
             v.name: budget.total_steps or scenario.variant_config(v)["train"].get("total_steps")
             for v in scenario.variants

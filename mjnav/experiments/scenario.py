@@ -72,6 +72,11 @@ class Variant:
     env: dict[str, Any] = field(default_factory=dict)
     policy: dict[str, Any] = field(default_factory=dict)
     train: dict[str, Any] = field(default_factory=dict)
+    policies: str = ""
+    """This variant's trained policies are another run's, ``<run directory>/<variant>``
+    relative to the folder that holds this run's (``runs/``), e.g. Fig. 4's all14 is
+    ``"paper_fig2_abstraction/mlp"``: it is not trained again, its training curve is
+    copied, and its evaluations are written here. Its configuration must be that run's."""
 
 
 @dataclass(frozen=True)

@@ -212,15 +212,23 @@ def completeness(run_dir: Path, meta: dict[str, Any]) -> tuple[list[str], int]:
     seeds = meta.get("seeds_planned") or meta.get("seeds") or []
     if not variants or not seeds:
         return [], 0
-    trained = run_dir
-    if meta.get("train_from"):
-        source = Path(meta["train_from"])
-        trained = source if source.is_absolute() or source.exists() else run_dir.parent / source
+    reused = meta.get("policies") or {}
+    if meta.get("train_from") and not reused:  # scenario.json of an older run
+        reused = {v: f"{meta['train_from']}/{v}" for v in variants}
+
+    def trained(v: str) -> Path:
+        if v not in reused:
+            return run_dir / v
+        source = Path(reused[v])
+        return source if source.is_absolute() or source.exists() else run_dir.parent / source
+
     evals = meta.get("evals") or []
     steps = meta.get("total_steps") or {}
     lines = ["## Seeds", "",
              f"Planned: seeds {', '.join(map(str, seeds))} of every variant"
              + (f"; policies trained in `{meta['train_from']}`" if meta.get("train_from") else "")
+             + "".join(f"; `{v}` is `{src}`" for v, src in reused.items()
+                       if not meta.get("train_from"))
              + ". A seed is complete when it is trained and every evaluation is written.", "",
              "| variant | " + " | ".join(f"seed {s}" for s in seeds) + " |",
              "|---|" + "---|" * len(seeds)]  # fmt: skip
@@ -228,7 +236,7 @@ def completeness(run_dir: Path, meta: dict[str, Any]) -> tuple[list[str], int]:
     for v in variants:
         cells = []
         for k, s in enumerate(seeds):
-            status = seed_status(trained / v / f"seed_{s}", steps.get(v))
+            status = seed_status(trained(v) / f"seed_{s}", steps.get(v))
             done = [e for e in evals if (run_dir / v / f"seed_{s}" / "eval" / f"{e}.json").exists()]
             if status == "done":
                 status = "complete" if len(done) == len(evals) else (

@@ -240,3 +240,15 @@ def test_channel_evaluations_probes_claims_and_a_scenario_on_its_policies(tmp_pa
     )
     later = (runs / "later" / "report.md").read_text()
     assert "policies trained in `two`" in later and "| mlp | complete | complete |" in later
+    # Fig. 4's pattern: one variant reuses another run's policies, curve included.
+    reuse = LATER.replace('train_from = "two"\n', "").replace(
+        'name = "mlp"\n', 'name = "all"\npolicies = "two/mlp"\n').replace(
+        "curves = []", 'curves = ["reward"]')  # fmt: skip
+    (tmp_path / "reuse.toml").write_text(reuse)
+    assert main(["run", str(tmp_path / "reuse.toml"), "--out", str(runs / "reuse"), "--quiet"]) == 0
+    assert "[train]" not in capsys.readouterr().out
+    copied = runs / "reuse" / "all" / "seed_0" / "metrics.csv"
+    assert copied.read_text() == (runs / "two" / "mlp" / "seed_0" / "metrics.csv").read_text()
+    text = (runs / "reuse" / "report.md").read_text()
+    assert "`all` is `two/mlp`" in text and "| all | complete | complete |" in text
+    assert (runs / "reuse" / "plots" / "curve_reward.png").exists()
