@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 import mjnav
-from mjnav.experiments.scenario import EvalSpec, Scenario, Variant
+from mjnav.experiments.scenario import EvalSpec, Scenario, Variant, beside
 from mjnav.experiments.training import make_agent, train_spec, trainer
 from mjnav.world.config import as_dict
 from mjnav.world.errors import UserError
@@ -48,12 +48,6 @@ class Budget:
 
 def seed_dir(out: Path, variant: Variant, seed: int) -> Path:
     return out / variant.name / f"seed_{seed}"
-
-
-def beside(out: Path, source: str) -> Path:
-    """``source`` as a path: absolute or existing as given, else beside ``out``."""
-    path = Path(source)
-    return path if path.is_absolute() or path.exists() else out.parent / source
 
 
 def reused_from(scenario: Scenario, variant: Variant) -> str:

@@ -216,6 +216,13 @@ class Scenario:
         return NavConfig.from_dict({**self.variant_config(variant)["env"], **spec.env})
 
 
+def beside(out: Path, source: str) -> Path:
+    """A run named in a scenario (``train_from``, a variant's ``policies``) as a path:
+    absolute or existing as given, else beside the run directory ``out``."""
+    path = Path(source)
+    return path if path.is_absolute() or path.exists() else out.parent / source
+
+
 def find_scenario(name_or_path: str | Path) -> Path:
     """A scenario file by path, or by name among the shipped ``scenarios/`` (``data_dir``)."""
     path = Path(name_or_path)

@@ -8,10 +8,13 @@ over both, paired by seed slot and episode
 (``mjnav.experiments.stats.bootstrap_difference``).
 
 **On the training curve.** Each seed's figure is the mean of its periodic evaluations
-(the area under its curve, divided by its length); the difference is bootstrapped over
-seeds only.
+(the area under its curve, divided by its length), over the evaluation steps that every
+seed of both variants has; the difference is bootstrapped over seeds only. With three
+seeds the interval is about the range of the three seeds' differences: a comparison is
+decided when all three agree.
 
 A comparison is:
+- *too few seeds* below ``MIN_SEEDS`` seeds on either side;
 - *supported* when its 95% interval lies wholly on the claimed side of 0;
 - *contradicted* when it lies wholly on the other side;
 - *not decided* otherwise.
@@ -34,7 +37,12 @@ from typing import Any
 
 import numpy as np
 
+from mjnav.experiments.scenario import beside
 from mjnav.experiments.stats import Interval, bootstrap_difference, bootstrap_seed_difference
+
+MIN_SEEDS = 2
+"""Seeds a comparison needs before its interval can decide it: one training run says
+nothing about the spread between runs, which is most of the uncertainty."""
 
 CLAIM_SEED = 20_240_613
 """Seed of the bootstrap's generator: a report reads the same intervals every time."""
@@ -57,6 +65,8 @@ class Comparison:
         d = self.difference
         if d is None:
             return "no data"
+        if self.seeds < MIN_SEEDS:
+            return "too few seeds"
         claimed_up = self.op == ">"
         if (d.low > 0 and claimed_up) or (d.high < 0 and not claimed_up):
             return "supported"
@@ -84,15 +94,26 @@ def episode_values(per_seed: dict[int, dict[str, Any]], metric: str) -> list[np.
     return out
 
 
-def curve_means(per_seed: dict[int, list[dict[str, float]]], metric: str) -> list[float]:
-    """Per seed (in seed order) the mean of ``metric`` over its periodic evaluations."""
+def curve_means(
+    per_seed: dict[int, list[dict[str, float]]], metric: str, steps: set[float] | None = None
+) -> list[float]:
+    """Per seed (in seed order) the mean of ``metric`` over its periodic evaluations
+    (those at ``steps`` only, when given)."""
     out = []
     for seed in sorted(per_seed):
-        values = [r.get(metric, math.nan) for r in per_seed[seed]]
+        values = [r.get(metric, math.nan) for r in per_seed[seed]
+                  if steps is None or r.get("step") in steps]  # fmt: skip
         values = [v for v in values if not math.isnan(v)]
         if values:
             out.append(float(np.mean(values)))
     return out
+
+
+def common_steps(*runs: dict[int, list[dict[str, float]]]) -> set[float]:
+    """The evaluation steps every seed of every run has: a run still training is compared
+    over the stretch both have covered."""
+    sets = [{r.get("step") for r in rows} for per_seed in runs for rows in per_seed.values()]
+    return set.intersection(*sets) if sets else set()
 
 
 def decide(claim: dict[str, Any], curves: dict, evals: dict) -> list[Comparison]:
@@ -118,7 +139,9 @@ def decide(claim: dict[str, Any], curves: dict, evals: dict) -> list[Comparison]
                     for x, y in zip(xa[:seeds], xb[:seeds], strict=True)
                 )
         else:
-            xa, xb = curve_means(curves.get(a, {}), metric), curve_means(curves.get(b, {}), metric)
+            ca, cb = curves.get(a, {}), curves.get(b, {})
+            steps = common_steps(ca, cb)
+            xa, xb = curve_means(ca, metric, steps), curve_means(cb, metric, steps)
             seeds = min(len(xa), len(xb))
             if seeds:
                 difference = bootstrap_seed_difference(xa, xb, rng)
@@ -152,8 +175,9 @@ def claims_section(meta: dict[str, Any], curves: dict, evals: dict, complete: in
              "interval: over seeds and episodes, paired by seed slot and maze, on an "
              "evaluation; over seeds, on a training curve (each seed's mean over its periodic "
              "evaluations). A claim is supported when every interval lies on its side of 0, "
-             "contradicted when one lies on the other side, and not decided otherwise "
-             "(mjnav.experiments.verdicts).", ""]  # fmt: skip
+             "contradicted when one lies on the other side, and not decided otherwise; a "
+             f"comparison needs {MIN_SEEDS} seeds a side (mjnav.experiments.verdicts).",
+             ""]  # fmt: skip
     if complete < planned:
         lines += [f"**Provisional:** {complete} of {planned} planned seeds are complete for "
                   "every variant.", ""]  # fmt: skip
@@ -217,10 +241,7 @@ def completeness(run_dir: Path, meta: dict[str, Any]) -> tuple[list[str], int]:
         reused = {v: f"{meta['train_from']}/{v}" for v in variants}
 
     def trained(v: str) -> Path:
-        if v not in reused:
-            return run_dir / v
-        source = Path(reused[v])
-        return source if source.is_absolute() or source.exists() else run_dir.parent / source
+        return beside(run_dir, reused[v]) if v in reused else run_dir / v
 
     evals = meta.get("evals") or []
     steps = meta.get("total_steps") or {}

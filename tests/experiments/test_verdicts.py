@@ -25,6 +25,7 @@ def test_comparison_status_follows_the_interval_and_the_operator():
     assert Comparison("a", "<", "b", 3, Interval(0.2, 0.1, 0.3)).status == "contradicted"
     assert Comparison("a", ">", "b", 3, Interval(0.1, -0.1, 0.3)).status == "not decided"
     assert Comparison("a", ">", "b", 0, None).status == "no data"
+    assert Comparison("a", ">", "b", 1, Interval(0.2, 0.2, 0.2)).status == "too few seeds"
     undecided = Comparison("a", ">", "c", 3, Interval(0.0, -0.1, 0.1))
     against = Comparison("a", ">", "c", 3, Interval(-0.2, -0.3, -0.1))
     assert claim_verdict([up, up]) == "supported"
@@ -54,6 +55,10 @@ def test_claims_on_an_evaluation_and_on_curves():
     ]  # fmt: skip
     got = [claim_verdict(decide(c, curves, evals)) for c in claims]
     assert got == ["supported", "not decided", "contradicted"]
+    # A run still training is compared over the steps both have: none's later, higher
+    # evaluations do not count against mlp's shorter curve.
+    curves["none"][0].append({"step": 3.0, "reward": 9.0})
+    assert decide(claims[2], curves, evals)[0].difference.estimate == pytest.approx(-0.5)
     baseline = decide(claims[0], curves, evals)[1]
     assert baseline.seeds == 3 and baseline.agreeing == 3  # the baseline stands in every slot
     text = "\n".join(claims_section({"claims": claims, "seeds_planned": [0, 1, 2, 3]},
@@ -85,12 +90,7 @@ def test_the_seeds_table_says_what_is_complete(tmp_path):
     assert completeness(tmp_path, meta)[1] == 1
 
 
-TWO = """
-# two: a test scenario with channel evaluations, probes and claims
-[scenario]
-name = "two"
-seeds = [0, 1]
-
+SETTING = """
 [env]
 size = 7
 density = 0.1
@@ -103,7 +103,17 @@ encoder_layers = 1
 hidden = 8
 core = "none"
 share_parameters = true
+"""
 
+TWO = (
+    """
+# two: a test scenario with channel evaluations, probes and claims
+[scenario]
+name = "two"
+seeds = [0, 1]
+"""
+    + SETTING
+    + """
 [train]
 workers = 1
 envs_per_worker = 2
@@ -151,27 +161,18 @@ metric = "timeout"
 [report]
 curves = ["reward"]
 """
+)
 
-LATER = """
+LATER = (
+    """
 # later: evaluates two's policies elsewhere
 [scenario]
 name = "later"
 seeds = [0, 1]
 train_from = "two"
-
-[env]
-size = 7
-density = 0.1
-max_steps = 20
-comm_bits = 2
-
-[policy]
-abstractor = "mlp"
-encoder_layers = 1
-hidden = 8
-core = "none"
-share_parameters = true
-
+"""
+    + SETTING
+    + """
 [[variant]]
 name = "mlp"
 
@@ -183,6 +184,7 @@ env = { density = 0.3 }
 [report]
 curves = []
 """
+)
 
 
 @pytest.mark.parametrize(
