@@ -23,6 +23,19 @@ video (``[video]``) and what the report plots (``[report]``)::
     episodes = 3000
     env = { density = 0.25 }
 
+The paper's figures add three tables:
+
+- ``[[eval]] channel = "zero" | "shuffle"``: the same evaluation with the received
+  messages zeroed or shuffled across episodes (the report's "Is the channel used?");
+- ``[analysis]``: the channel and abstraction probes on every trained policy;
+- ``[[claim]]``: a claim of the paper as comparisons (``compare = ["mlp > none"]``) of
+  one metric on an evaluation or on the training curves, decided in the report's
+  "Claims" section (``mjnav.experiments.verdicts``).
+
+A scenario can also evaluate policies it does not train: ``[scenario] train_from`` names
+another run for all its variants (Fig. 3 on Fig. 2's policies), a variant's ``policies``
+names one run's variant (Fig. 4's all14 is Fig. 2's MLP).
+
 Every key is validated when the file is loaded: the configuration of every variant
 and of every evaluation is built once, so a typo fails before any training starts.
 """
