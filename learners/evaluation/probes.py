@@ -20,7 +20,9 @@ Its summary gives:
 ``AbstractionProbe`` hooks the graph abstractors. For every observation it counts:
 - the edges kept per relation, against the view's full adjacency;
 - the nodes removed;
-- the nodes kept per tile class (floor, wall, goal, agent, self).
+- the nodes kept per tile class (floor, wall, goal, agent, self);
+- the edges kept per tile class of their ends (each edge counted at both ends): what the
+  abstractor keeps around the goal, the walls and the floor even where no node goes.
 
 It keeps one observation as an example, for the report's picture: the first with the
 goal in view and a node removed, or else the first with the goal in view (tile classes,
@@ -125,6 +127,8 @@ class AbstractionProbe:
         self.removed = np.zeros(n + 1, np.int64)  # histogram of nodes removed per view
         self.kept_nodes = np.zeros(N_TILE_CLASSES)
         self.seen_nodes = np.zeros(N_TILE_CLASSES)
+        self.kept_incident = np.zeros(N_TILE_CLASSES)  # edge ends at a node of each class
+        self.all_incident = np.zeros(N_TILE_CLASSES)
         self.example: dict[str, Any] | None = None
         self._hooks: list[Any] = []
         found = [getattr(getattr(p, "perception", None), "abstractor", None) for p in policies]
@@ -157,6 +161,14 @@ class AbstractionProbe:
         else:
             kept = graph.edges.dense().detach()
         self.kept_edges += kept.sum((0, 2, 3)).numpy()
+        # Each edge counted at both its ends, by the end's tile class.
+        incident = (kept.sum((1, 3)) + kept.sum((1, 2))).numpy()  # (batch, N)
+        possible = (adjacency.sum((0, 2)) + adjacency.sum((0, 1))).numpy()  # (N,)
+        self.kept_incident += np.bincount(classes.reshape(-1), incident.reshape(-1),
+                                          minlength=N_TILE_CLASSES)  # fmt: skip
+        self.all_incident += np.bincount(classes.reshape(-1),
+                                         np.broadcast_to(possible, classes.shape).reshape(-1),
+                                         minlength=N_TILE_CLASSES)  # fmt: skip
         removed = mask.shape[1] - mask.sum(1)
         self.removed += np.bincount(removed, minlength=self.removed.size)
         self.kept_nodes += np.bincount(classes[mask], minlength=N_TILE_CLASSES)
@@ -197,6 +209,12 @@ class AbstractionProbe:
                 for name, k, s in zip(TILE_NAMES, self.kept_nodes, self.seen_nodes, strict=True)
             },
             "nodes_seen": dict(zip(TILE_NAMES, self.seen_nodes.astype(int).tolist(), strict=True)),
+            "edges_kept_by_class": {
+                name: (float(k / a) if a else None)
+                for name, k, a in zip(
+                    TILE_NAMES, self.kept_incident, self.all_incident, strict=True
+                )  # fmt: skip
+            },
             "example": self.example,
         }
 

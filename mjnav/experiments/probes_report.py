@@ -142,6 +142,11 @@ def abstraction_section(probes: dict, run_dir: Path) -> list[str]:
             values = [a["nodes_kept_fraction"][c] for a in runs
                       if a["nodes_kept_fraction"][c] is not None]  # fmt: skip
             by_class[c] = float(np.mean(values)) if values else math.nan
+        edge_class = {}
+        for c in classes:
+            values = [a.get("edges_kept_by_class", {}).get(c) for a in runs]
+            values = [v for v in values if v is not None]
+            edge_class[c] = float(np.mean(values)) if values else math.nan
         removed = float(np.mean([a["nodes_removed_mean"] for a in runs]))
         overall = float(np.mean([a["edges_kept_overall"] for a in runs]))
         views = int(np.sum([a["observations"] for a in runs]))
@@ -156,6 +161,9 @@ def abstraction_section(probes: dict, run_dir: Path) -> list[str]:
                   "|---|" + "---|" * len(classes),
                   "| nodes kept | " + " | ".join("–" if math.isnan(by_class[c]) else
                                                  f"{by_class[c]:.3f}" for c in classes) + " |",
+                  "| edges kept at such a node | " + " | ".join(
+                      "–" if math.isnan(edge_class[c]) else f"{edge_class[c]:.3f}"
+                      for c in classes) + " |",
                   ""]  # fmt: skip
         example = runs[0].get("example")
         if example:

@@ -123,6 +123,8 @@ def test_abstraction_probe_counts_what_a_forced_abstractor_drops():
     assert summary["nodes_kept_fraction"]["self"] == 1.0
     assert summary["nodes_kept_fraction"]["floor"] == 0.0
     assert summary["edges_kept_overall"] == 0.0
+    # Only the own node's forced agent edges could remain: floor keeps none of its edges.
+    assert summary["edges_kept_by_class"]["floor"] == 0.0
     assert summary["example"] is None or summary["example"]["removed"] == 48
     with torch.no_grad():
         scorer.bias.fill_(50.0)  # keep everything
@@ -131,6 +133,7 @@ def test_abstraction_probe_counts_what_a_forced_abstractor_drops():
     summary = probe.summary()
     assert summary["edges_kept_overall"] == 1.0 and summary["nodes_removed_mean"] == 0.0
     assert set(summary["edges_kept_fraction"].values()) == {1.0}
+    assert {v for v in summary["edges_kept_by_class"].values() if v is not None} == {1.0}
     # The hooks are gone after the block: nothing more is counted.
     evaluate_batch(models, CONFIG, 2, seed=3, greedy=True)
     assert probe.summary()["observations"] == summary["observations"]
