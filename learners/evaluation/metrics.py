@@ -41,7 +41,7 @@ class Estimate:
     n: int
     values: tuple[float, ...] = field(default=(), repr=False, compare=False)
     """The per-episode values, in episode order (episode k had seed ``seed + k``): what a
-    bootstrap over episodes resamples (``mjnav.experiments.stats``)."""
+    bootstrap over episodes resamples (``learners.evaluation.stats``)."""
 
     def __str__(self) -> str:
         return f"{self.mean:.3f} ± {self.ci95:.3f}"

@@ -14,7 +14,7 @@ Its summary gives:
   senders not yet on the goal;
 - I(received symbol; next move) over receivers not yet on the goal, leaving out each
   episode's first step (the all-zero start message);
-- each with ``mjnav.experiments.stats.permutation_null``: what the estimator reads on
+- each with ``learners.evaluation.stats.permutation_null``: what the estimator reads on
   the same samples with the pairing broken.
 
 ``AbstractionProbe`` hooks the graph abstractors. For every observation it counts:
@@ -32,7 +32,6 @@ node mask and kept edges).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -40,7 +39,7 @@ import torch
 from torch import nn
 
 from learners.evaluation.batch import StepRecord, evaluate_batch
-from mjnav.experiments.stats import entropy, mutual_information, permutation_null
+from learners.evaluation.stats import entropy, mutual_information, permutation_null
 from mjnav.world.config import NavConfig
 from mjnav.world.graph import resolve_relations
 from mjnav.world.tiles import N_TILE_CLASSES, Tile
@@ -219,8 +218,9 @@ class AbstractionProbe:
         }
 
 
-def probe_run(
-    run_dir: str | Path,
+def probe_policies(
+    models: nn.ModuleList,
+    policy: Any,
     config: NavConfig,
     episodes: int,
     seed: int,
@@ -228,19 +228,13 @@ def probe_run(
     channel: bool = True,
     abstraction: bool = True,
 ) -> dict[str, Any]:
-    """Play ``episodes`` grid episodes (seeds ``seed`` on) with the checkpoint in
-    ``run_dir`` and return the probes' summaries; a probe the policy cannot have
-    (no channel, no MLP abstractor) is None."""
-    from mjnav.experiments.training import check_env_matches, load_trained
-
-    spec, models = load_trained(run_dir)
-    check_env_matches(spec.env, config)
-    probes: list[Any] = []
+    """Play ``episodes`` grid episodes (seeds ``seed`` on) with a trained team and return
+    the probes' summaries. ``policy`` is its ``PolicyConfig``; a probe the policy cannot
+    have (no channel, no MLP abstractor) is None."""
     talk = ChannelProbe(config) if channel and config.comm_bits > 0 else None
     keep = None
-    if abstraction and getattr(spec.policy, "abstractor", "none") == "mlp" \
-            and spec.policy.encoder != "flat":  # fmt: skip
-        keep = AbstractionProbe(list(models), config, spec.policy.relations)
+    if abstraction and policy.abstractor == "mlp" and policy.encoder != "flat":
+        keep = AbstractionProbe(list(models), config, policy.relations)
     probes = [p for p in (talk, keep) if p is not None]
 
     def record(step: StepRecord) -> None:

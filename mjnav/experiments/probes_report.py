@@ -3,7 +3,7 @@
 **The channel's worth.** Every evaluation with ``channel = "zero"`` or ``"shuffle"`` is
 set beside the intact evaluation of the same setting (same backend, env and episodes).
 The drop, intact − intervened, is bootstrapped over seeds and episodes, paired by maze
-(``mjnav.experiments.stats.bootstrap_difference``) on the episodes both played.
+(``learners.evaluation.stats.bootstrap_difference``) on the episodes both played.
 
 **What the symbols carry.** This comes from each seed's ``analysis/probes.json``
 (``learners.evaluation.probes``). It gives the mutual information between a sender's
@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from mjnav.experiments.stats import bootstrap_difference
+from learners.evaluation.stats import bootstrap_difference
 from mjnav.experiments.verdicts import CLAIM_SEED, episode_values
 
 DROP_METRICS = ("team_success", "reward", "spl")

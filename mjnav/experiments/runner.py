@@ -146,7 +146,8 @@ def require_trained(scenario: Scenario, variant: Variant, seed: int, out: Path) 
 
 def analysis_phase(scenario, variant, seed, out, budget, log) -> None:
     """``[analysis]``: the channel and abstraction probes of one policy."""
-    from learners.evaluation.probes import probe_run
+    from learners.evaluation.probes import probe_policies
+    from mjnav.experiments.training import check_env_matches, load_trained
 
     spec = scenario.analysis
     if spec.episodes == 0 or (spec.variants and variant.name not in spec.variants):
@@ -158,8 +159,9 @@ def analysis_phase(scenario, variant, seed, out, budget, log) -> None:
     episodes = min(spec.episodes, budget.episodes) if budget.episodes else spec.episodes
     env_cfg = mjnav.NavConfig.from_dict(scenario.variant_config(variant)["env"])
     log(f"[analysis] {variant.name} seed {seed}: probes on {episodes} grid episodes")
-    result = probe_run(policy_dir(scenario, out, variant, seed), env_cfg, episodes, spec.seed,
-                       seed)  # fmt: skip
+    trained, models = load_trained(policy_dir(scenario, out, variant, seed))
+    check_env_matches(trained.env, env_cfg)
+    result = probe_policies(models, trained.policy, env_cfg, episodes, spec.seed, seed)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps({"variant": variant.name, "train_seed": seed, **result},
                                indent=1) + "\n")  # fmt: skip

@@ -5,7 +5,7 @@ of comparisons ``a > b`` or ``a < b`` of one metric.
 
 **On an evaluation.** The difference of means over seeds and episodes is bootstrapped
 over both, paired by seed slot and episode
-(``mjnav.experiments.stats.bootstrap_difference``).
+(``learners.evaluation.stats.bootstrap_difference``).
 
 **On the training curve.** Each seed's figure is the mean of its periodic evaluations
 (the area under its curve, divided by its length), over the evaluation steps that every
@@ -37,8 +37,8 @@ from typing import Any
 
 import numpy as np
 
+from learners.evaluation.stats import Interval, bootstrap_difference, bootstrap_seed_difference
 from mjnav.experiments.scenario import beside
-from mjnav.experiments.stats import Interval, bootstrap_difference, bootstrap_seed_difference
 
 MIN_SEEDS = 2
 """Seeds a comparison needs before its interval can decide it: one training run says

@@ -6,9 +6,9 @@ import json
 import numpy as np
 import pytest
 
+from learners.evaluation.stats import Interval
 from mjnav.cli import main
 from mjnav.experiments.scenario import load_scenario
-from mjnav.experiments.stats import Interval
 from mjnav.experiments.verdicts import (
     Comparison,
     claim_verdict,

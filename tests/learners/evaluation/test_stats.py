@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mjnav.experiments.stats import (
+from learners.evaluation.stats import (
     bootstrap_difference,
     bootstrap_mean,
     bootstrap_seed_difference,
