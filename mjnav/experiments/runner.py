@@ -5,9 +5,11 @@ Phases, each skipped when its output already exists:
 1. train every variant × seed, seed by seed (``<out>/<variant>/seed_<s>/``; a run interrupted
    mid-way resumes from its checkpoint, a finished one has ``train_done.json``);
 2. evaluate every trained policy in every ``[[eval]]`` setting
-   (``<out>/<variant>/seed_<s>/eval/<name>.json``);
+   (``<out>/<variant>/seed_<s>/eval/<name>.json``), probe it (``[analysis]``), and after
+   the first seed play the baselines on the same episodes;
 3. record the rollout video of ``[video]`` (``<out>/videos/<variant>_seed<s>.mp4``);
-4. write the report (``<out>/report.md``, ``<out>/plots/*.png``), always anew.
+4. write the report (``<out>/report.md``, ``<out>/plots/*.png``), always anew, and also
+   after each seed but the last, so that a long figure has a report of the seeds done.
 
 Output directory layout::
 
@@ -80,7 +82,7 @@ def run_scenario(
     _write_meta(scenario, out, command, budget, seeds)
     # Seed by seed: after each sitting every variant has the same seeds done, so a
     # figure produced over several sittings compares like with like at every stage.
-    for seed in seeds:
+    for k, seed in enumerate(seeds):
         for variant in scenario.variants:
             if reused_from(scenario, variant):
                 require_trained(scenario, variant, seed, out)
@@ -89,9 +91,12 @@ def run_scenario(
             for spec in scenario.evals:
                 eval_phase(scenario, variant, seed, spec, out, budget, log)
             analysis_phase(scenario, variant, seed, out, budget, log)
-    for spec in scenario.evals:
-        for baseline in spec.baselines:
-            baseline_phase(scenario, spec, baseline, out, budget, log)
+        if k == 0:  # the baselines with the first seed: in the report from the first sitting
+            for spec in scenario.evals:
+                for baseline in spec.baselines:
+                    baseline_phase(scenario, spec, baseline, out, budget, log)
+        if k < len(seeds) - 1:
+            report_phase(scenario, out)  # a report of the seeds so far, for a long figure
     if scenario.video is not None:
         video_phase(scenario, out, seeds[0], log)
     return report_phase(scenario, out)
