@@ -169,7 +169,9 @@ def abstraction_section(probes: dict, run_dir: Path) -> list[str]:
         if example:
             png = run_dir / "plots" / f"abstraction_{variant}.png"
             plot_kept_graph(example, relations, png, f"{variant}: one view's kept graph")
-            lines += [f"![{variant}: one view's kept graph](plots/{png.name})", ""]
+            lines += [f"![{variant}: one view's kept graph](plots/{png.name})", "",
+                      "The view: the first of the analysis episodes with the goal in sight "
+                      "(and a node removed, if any view had one), from the first seed.", ""]  # fmt: skip
     return lines
 
 
@@ -178,39 +180,42 @@ TILE_COLOURS = ("#f2f2f2", "#555555", "#2ca02c", "#1f77b4", "#d62728")
 
 
 def plot_kept_graph(example: dict[str, Any], relations: list[str], path: Path, title: str) -> None:
-    """The view's tiles, removed nodes crossed out, the kept edges of the local relations
-    (between neighbouring tiles) as lines; the other relations' kept edges, which join
-    far tiles by the hundred, are counted in the title."""
+    """One view: its tiles (removed nodes crossed out) beside a map of the fraction of
+    each node's edges the abstractor kept (an edge counted at both its ends, out of the
+    edges the view's full graph gives that node under the run's relations)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.colors import ListedColormap
 
+    from mjnav.world.graph import view_adjacency
+
     classes = np.asarray(example["classes"])
     side = int(round(math.sqrt(classes.size)))
     mask = np.asarray(example["node_mask"]).reshape(side, side)
-    fig, ax = plt.subplots(figsize=(4.2, 4.4), dpi=100)
-    ax.imshow(classes.reshape(side, side), cmap=ListedColormap(TILE_COLOURS), vmin=0,
-              vmax=len(TILE_COLOURS) - 1)  # fmt: skip
-    counts: dict[str, int] = {}
-    for r, i, j in example["edges"]:
-        name = relations[r]
-        counts[name] = counts.get(name, 0) + 1
-        if not name.endswith("Adj"):
-            continue  # remote, aligned and adjacent edges join far tiles: counted only
-        (yi, xi), (yj, xj) = divmod(i, side), divmod(j, side)
-        ax.plot([xi, xj], [yi, yj], color="C1", linewidth=1.0, alpha=0.7)
-    for y, x in zip(*np.nonzero(mask == 0), strict=True):
-        ax.plot(x, y, marker="x", color="red", markersize=10, markeredgewidth=2)
-    ax.set_xticks([])
-    ax.set_yticks([])
-    local = sum(v for k, v in counts.items() if k.endswith("Adj"))
-    remote = sum(v for k, v in counts.items() if not k.endswith("Adj")
-                 and k not in ("aligned", "adjacent"))  # fmt: skip
-    rest = counts.get("aligned", 0) + counts.get("adjacent", 0)
-    ax.set_title(f"{title}\nkept edges: local {local} (lines), remote {remote}, "
-                 f"aligned/adjacent {rest}; removed nodes ×", fontsize=7)  # fmt: skip
+    edges = np.asarray(example["edges"], dtype=np.int64).reshape(-1, 3)
+    full = view_adjacency(side, relations)
+    possible = full.sum((0, 2)) + full.sum((0, 1))
+    kept = np.bincount(edges[:, 1], minlength=classes.size) + np.bincount(
+        edges[:, 2], minlength=classes.size
+    )
+    fraction = (kept / np.maximum(possible, 1)).reshape(side, side)
+    fig, (tiles, share) = plt.subplots(1, 2, figsize=(7.0, 3.6), dpi=100)
+    tiles.imshow(classes.reshape(side, side), cmap=ListedColormap(TILE_COLOURS), vmin=0,
+                 vmax=len(TILE_COLOURS) - 1)  # fmt: skip
+    tiles.set_title("tiles: floor, wall, goal (green),\nother robot (blue), self (red)",
+                    fontsize=8)  # fmt: skip
+    image = share.imshow(fraction, cmap="viridis", vmin=0.0, vmax=1.0)
+    share.set_title(f"edges kept at each node ({len(edges):,} of {int(full.sum()):,} kept)",
+                    fontsize=8)  # fmt: skip
+    fig.colorbar(image, ax=share, fraction=0.046, pad=0.04)
+    for ax in (tiles, share):
+        for y, x in zip(*np.nonzero(mask == 0), strict=True):
+            ax.plot(x, y, marker="x", color="red", markersize=9, markeredgewidth=2)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)

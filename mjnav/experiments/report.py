@@ -39,15 +39,24 @@ TRANSFER_METRICS = (
 
 
 def read_curves(run_dir: Path) -> dict[str, dict[int, list[dict[str, float]]]]:
-    """variant → seed → rows of metrics.csv (floats)."""
+    """variant → seed → rows of metrics.csv (floats).
+
+    A seed still training is left out where another seed of its variant has finished
+    (``train_done.json``): curves and comparisons are over finished runs, at the steps
+    they all have, and a half-run would cut them short.
+    """
     curves: dict[str, dict[int, list[dict[str, float]]]] = defaultdict(dict)
+    finished: dict[str, set[int]] = defaultdict(set)
     for path in sorted(run_dir.glob("*/seed_*/metrics.csv")):
         variant, seed = path.parts[-3], int(path.parts[-2].removeprefix("seed_"))
         with path.open(newline="") as f:
             rows = [{k: _float(v) for k, v in r.items()} for r in csv.DictReader(f)]
         if rows:
             curves[variant][seed] = rows
-    return dict(curves)
+            if (path.parent / "train_done.json").exists():
+                finished[variant].add(seed)
+    return {v: {s: rows for s, rows in per_seed.items() if not finished[v] or s in finished[v]}
+            for v, per_seed in curves.items()}  # fmt: skip
 
 
 def read_evals(run_dir: Path) -> dict[str, dict[str, dict[int, dict[str, Any]]]]:

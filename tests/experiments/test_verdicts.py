@@ -254,3 +254,18 @@ def test_channel_evaluations_probes_claims_and_a_scenario_on_its_policies(tmp_pa
     text = (runs / "reuse" / "report.md").read_text()
     assert "`all` is `two/mlp`" in text and "| all | complete | complete |" in text
     assert (runs / "reuse" / "plots" / "curve_reward.png").exists()
+
+
+def test_curves_leave_out_a_seed_still_training_beside_finished_ones(tmp_path):
+    from mjnav.experiments.report import read_curves
+
+    for variant, seed, rows, done in (("a", 0, 3, True), ("a", 1, 1, False), ("b", 0, 2, False)):
+        d = tmp_path / variant / f"seed_{seed}"
+        d.mkdir(parents=True)
+        lines = ["step,reward"] + [f"{100 * (k + 1)},1.0" for k in range(rows)]
+        (d / "metrics.csv").write_text("\n".join(lines) + "\n")
+        if done:
+            (d / "train_done.json").write_text("{}")
+    curves = read_curves(tmp_path)
+    assert sorted(curves["a"]) == [0] and len(curves["a"][0]) == 3
+    assert sorted(curves["b"]) == [0]  # no finished seed: the run in progress is shown
