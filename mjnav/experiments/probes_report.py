@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from learners.evaluation.stats import bootstrap_difference
+from mjnav.experiments.report import first_meta
 from mjnav.experiments.verdicts import CLAIM_SEED, episode_values
 
 DROP_METRICS = ("team_success", "reward", "spl")
@@ -54,23 +55,23 @@ def common_episodes(a: list[np.ndarray], b: list[np.ndarray]) -> tuple[list, lis
     return [x[:k] for x, k in zip(a, n, strict=False)], [y[:k] for y, k in zip(b, n, strict=False)]
 
 
-def _first(per_variant: dict[str, dict[int, dict[str, Any]]]) -> dict[str, Any]:
-    return next(iter(next(iter(per_variant.values())).values()))
-
-
 def channel_section(evals: dict, probes: dict) -> list[str]:
     """Intact vs zeroed vs shuffled messages, and the mutual information table."""
     lines: list[str] = []
-    intact = {n: pv for n, pv in evals.items() if _first(pv).get("channel", "intact") == "intact"}
-    altered = {n: pv for n, pv in evals.items() if _first(pv).get("channel", "intact") != "intact"}
+    intact = {
+        n: pv for n, pv in evals.items() if first_meta(pv).get("channel", "intact") == "intact"
+    }
+    altered = {
+        n: pv for n, pv in evals.items() if first_meta(pv).get("channel", "intact") != "intact"
+    }
     rng = np.random.default_rng(CLAIM_SEED)
     rows = []
     for name, per_variant in altered.items():
-        setting = _setting(_first(per_variant))
-        base = next((n for n, pv in intact.items() if _setting(_first(pv)) == setting), None)
+        setting = _setting(first_meta(per_variant))
+        base = next((n for n, pv in intact.items() if _setting(first_meta(pv)) == setting), None)
         if base is None:
             continue
-        how = _first(per_variant)["channel"]
+        how = first_meta(per_variant)["channel"]
         for variant, per_seed in per_variant.items():
             reference = evals[base].get(variant)
             if not reference:
@@ -137,16 +138,8 @@ def abstraction_section(probes: dict, run_dir: Path) -> list[str]:
         relations = runs[0]["relations"]
         kept = {r: float(np.mean([a["edges_kept_fraction"][r] for a in runs])) for r in relations}
         classes = list(runs[0]["nodes_kept_fraction"])
-        by_class = {}
-        for c in classes:
-            values = [a["nodes_kept_fraction"][c] for a in runs
-                      if a["nodes_kept_fraction"][c] is not None]  # fmt: skip
-            by_class[c] = float(np.mean(values)) if values else math.nan
-        edge_class = {}
-        for c in classes:
-            values = [a.get("edges_kept_by_class", {}).get(c) for a in runs]
-            values = [v for v in values if v is not None]
-            edge_class[c] = float(np.mean(values)) if values else math.nan
+        by_class = {c: _class_mean(runs, "nodes_kept_fraction", c) for c in classes}
+        edge_class = {c: _class_mean(runs, "edges_kept_by_class", c) for c in classes}
         removed = float(np.mean([a["nodes_removed_mean"] for a in runs]))
         overall = float(np.mean([a["edges_kept_overall"] for a in runs]))
         views = int(np.sum([a["observations"] for a in runs]))
@@ -173,6 +166,14 @@ def abstraction_section(probes: dict, run_dir: Path) -> list[str]:
                       "The view: the first of the analysis episodes with the goal in sight "
                       "(and a node removed, if any view had one), from the first seed.", ""]  # fmt: skip
     return lines
+
+
+def _class_mean(runs: list[dict[str, Any]], key: str, tile: str) -> float:
+    """The mean over seeds of one tile class's entry of a per-class table (nan if none
+    has it; probes.json files written before a table existed lack it)."""
+    values = [a.get(key, {}).get(tile) for a in runs]
+    values = [v for v in values if v is not None]
+    return float(np.mean(values)) if values else math.nan
 
 
 TILE_COLOURS = ("#f2f2f2", "#555555", "#2ca02c", "#1f77b4", "#d62728")

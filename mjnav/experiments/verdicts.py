@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from learners.evaluation.stats import Interval, bootstrap_difference, bootstrap_seed_difference
-from mjnav.experiments.scenario import beside
+from mjnav.experiments.scenario import ClaimSpec, beside
 
 MIN_SEEDS = 2
 """Seeds a comparison needs before its interval can decide it: one training run says
@@ -121,8 +121,7 @@ def decide(claim: dict[str, Any], curves: dict, evals: dict) -> list[Comparison]
     rng = np.random.default_rng(CLAIM_SEED)
     metric, source = claim.get("metric", "reward"), claim.get("eval", "")
     out = []
-    for text in claim.get("compare", []):
-        a, op, b = text.split()
+    for a, op, b in ClaimSpec(**claim).comparisons():
         difference, seeds = None, 0
         sign = 1.0 if op == ">" else -1.0
         agreeing = 0
