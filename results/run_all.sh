@@ -36,7 +36,7 @@ mjnav run sim2grid_finetune --set 'scenario.physics={ preset = "realistic", pres
 # 75 min per seed (4 h), Fig. 4 about 45 min per seed, Fig. 5 about 95 min per seed; Fig. 3
 # only evaluates Fig. 2's policies. Every command resumes what an earlier sitting left
 # unfinished; to commit a figure part-way, `mjnav report runs/<name>` and copy it.
-mjnav run paper_fig2_abstraction --quiet && copy paper_fig2_abstraction paper_fig2_abstraction
-mjnav run paper_fig3_generalization --quiet && copy paper_fig3_generalization paper_fig3_generalization
-mjnav run paper_fig4_relations --quiet && copy paper_fig4_relations paper_fig4_relations
-mjnav run paper_fig5_comm --quiet && copy paper_fig5_comm paper_fig5_comm
+mjnav run paper_fig2_abstraction --eval-workers 2 --quiet && copy paper_fig2_abstraction paper_fig2_abstraction
+mjnav run paper_fig3_generalization --eval-workers 2 --quiet && copy paper_fig3_generalization paper_fig3_generalization
+mjnav run paper_fig4_relations --eval-workers 2 --quiet && copy paper_fig4_relations paper_fig4_relations
+mjnav run paper_fig5_comm --eval-workers 2 --quiet && copy paper_fig5_comm paper_fig5_comm

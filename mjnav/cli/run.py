@@ -25,6 +25,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--episodes", type=int, help="cap episodes of every evaluation")
     parser.add_argument("--seeds", type=int, help="use only the first N seeds")
+    parser.add_argument(
+        "--eval-workers", type=int, default=1, metavar="N",
+        help="processes that play a seed's evaluations, probes and baselines side by side "
+        "(default 1; the results are the same for any N)",
+    )  # fmt: skip
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
@@ -33,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
     from mjnav.experiments.runner import Budget, run_scenario
     from mjnav.experiments.scenario import load_scenario
 
-    for key in ("total_steps", "episodes", "seeds"):
+    for key in ("total_steps", "episodes", "seeds", "eval_workers"):
         value = getattr(args, key)
         if value is not None and value < 1:
             raise UserError(f"--{key.replace('_', '-')} must be at least 1, got {value}")
@@ -42,7 +47,8 @@ def run(args: argparse.Namespace) -> int:
     budget = Budget(args.total_steps, args.episodes, args.seeds)
     command = "mjnav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     try:
-        report = run_scenario(scenario, out, budget, command=command, quiet=args.quiet)
+        report = run_scenario(scenario, out, budget, command=command, quiet=args.quiet,
+                              eval_workers=args.eval_workers)  # fmt: skip
     except TrainingError as exc:  # a worker that kept dying: one line, as mjnav train
         raise UserError(str(exc).splitlines()[0]) from None
     print(f"wrote {report}")

@@ -4,9 +4,10 @@ Phases, each skipped when its output already exists:
 
 1. train every variant × seed, seed by seed (``<out>/<variant>/seed_<s>/``; a run interrupted
    mid-way resumes from its checkpoint, a finished one has ``train_done.json``);
-2. evaluate every trained policy in every ``[[eval]]`` setting
-   (``<out>/<variant>/seed_<s>/eval/<name>.json``), probe it (``[analysis]``), and after
-   the first seed play the baselines on the same episodes;
+2. when a seed's variants are trained, evaluate each in every ``[[eval]]`` setting
+   (``<out>/<variant>/seed_<s>/eval/<name>.json``) and probe it (``[analysis]``), and with
+   the first seed play the baselines on the same episodes: one job each, run here or in
+   ``eval_workers`` processes side by side (``run_jobs``);
 3. record the rollout video of ``[video]`` (``<out>/videos/<variant>_seed<s>.mp4``);
 4. write the report (``<out>/report.md``, ``<out>/plots/*.png``), always anew, and also
    after each seed but the last, so that a long figure has a report of the seeds done.
@@ -24,6 +25,7 @@ Output directory layout::
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -75,8 +77,16 @@ def run_scenario(
     command: str = "",
     log: Callable[[str], None] = print,
     quiet: bool = False,
+    eval_workers: int = 1,
 ) -> Path:
-    """Run or resume every phase; returns the report's path."""
+    """Run or resume every phase; returns the report's path.
+
+    ``eval_workers`` processes play a seed's evaluations, probes and baselines side by
+    side (``run_jobs``); every job is seeded on its own, so the results do not depend on
+    how many.
+    """
+    if eval_workers < 1:
+        raise ValueError(f"eval_workers must be at least 1, got {eval_workers}")
     out.mkdir(parents=True, exist_ok=True)
     seeds = scenario.header.seeds[: budget.seeds] if budget.seeds else scenario.header.seeds
     _write_meta(scenario, out, command, budget, seeds)
@@ -88,13 +98,14 @@ def run_scenario(
                 require_trained(scenario, variant, seed, out)
             else:
                 train_phase(scenario, variant, seed, out, budget, log, quiet)
-            for spec in scenario.evals:
-                eval_phase(scenario, variant, seed, spec, out, budget, log)
-            analysis_phase(scenario, variant, seed, out, budget, log)
+        jobs = [job for variant in scenario.variants
+                for job in [*(eval_job(scenario, variant, seed, spec, out, budget, log)
+                              for spec in scenario.evals),
+                            analysis_job(scenario, variant, seed, out, budget, log)]]  # fmt: skip
         if k == 0:  # the baselines with the first seed: in the report from the first sitting
-            for spec in scenario.evals:
-                for baseline in spec.baselines:
-                    baseline_phase(scenario, spec, baseline, out, budget, log)
+            jobs += [baseline_job(scenario, spec, baseline, out, budget, log)
+                     for spec in scenario.evals for baseline in spec.baselines]  # fmt: skip
+        run_jobs([j for j in jobs if j is not None], eval_workers, log)
         if k < len(seeds) - 1:
             report_phase(scenario, out)  # a report of the seeds so far, for a long figure
     if scenario.video is not None:
@@ -149,42 +160,115 @@ def require_trained(scenario: Scenario, variant: Variant, seed: int, out: Path) 
         (here / "metrics.csv").write_bytes(curve.read_bytes())
 
 
-def analysis_phase(scenario, variant, seed, out, budget, log) -> None:
+@dataclass(frozen=True)
+class Job:
+    """One evaluation, probe or baseline still to do: ``run(*args)`` writes its JSON."""
+
+    label: str
+    """What it does, for the log (``[eval] mlp seed 0 density_0.15: 1000 episodes ...``)."""
+    run: Callable[..., Any]
+    """A module-level function, so that a spawned worker process can run it."""
+    args: tuple[Any, ...]
+
+
+def run_jobs(jobs: Sequence[Job], workers: int, log: Callable[[str], None]) -> None:
+    """Run ``jobs`` here one by one, or in ``workers`` spawned processes (one torch thread
+    each); each job logs its label when it starts here or is handed out, and its wall time
+    when it ends. A failing job stops the rest (those done are written, and skipped when
+    the run resumes) and its error is raised here."""
+    if workers == 1 or len(jobs) <= 1:
+        for job in jobs:
+            log(job.label)
+            _timed(log, job)
+        return
+    import multiprocessing
+    from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+
+    context = multiprocessing.get_context("spawn")  # never fork torch or a renderer
+    pool = ProcessPoolExecutor(min(workers, len(jobs)), mp_context=context,
+                               initializer=_worker_init)  # fmt: skip
+    try:
+        futures = {}
+        for job in jobs:
+            log(f"{job.label} (in a worker)")
+            futures[pool.submit(_run_job, job)] = job
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_EXCEPTION)
+            for future in done:
+                seconds = future.result()  # raises a job's error here
+                log(f"{futures[future].label.split(':')[0]}: finished in {seconds:.0f} s")
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _worker_init() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def _run_job(job: Job) -> float:
+    start = time.perf_counter()
+    job.run(*job.args)
+    return time.perf_counter() - start
+
+
+def _timed(log: Callable[[str], None], job: Job) -> None:
+    seconds = _run_job(job)
+    log(f"{job.label.split(':')[0]}: finished in {seconds:.0f} s")
+
+
+def analysis_job(scenario, variant, seed, out, budget, log) -> Job | None:
     """``[analysis]``: the channel and abstraction probes of one policy."""
+    spec = scenario.analysis
+    if spec.episodes == 0 or (spec.variants and variant.name not in spec.variants):
+        return None
+    path = seed_dir(out, variant, seed) / "analysis" / "probes.json"
+    if path.exists():
+        log(f"[analysis] {variant.name} seed {seed}: done, skipped")
+        return None
+    episodes = min(spec.episodes, budget.episodes) if budget.episodes else spec.episodes
+    label = f"[analysis] {variant.name} seed {seed}: probes on {episodes} grid episodes"
+    return Job(label, _analyse,
+               (scenario, variant, seed, policy_dir(scenario, out, variant, seed), episodes,
+                path))  # fmt: skip
+
+
+def _analyse(scenario, variant, seed, trained_dir: Path, episodes: int, path: Path) -> None:
     from learners.evaluation.probes import probe_policies
     from mjnav.experiments.training import check_env_matches, load_trained
 
     spec = scenario.analysis
-    if spec.episodes == 0 or (spec.variants and variant.name not in spec.variants):
-        return
-    path = seed_dir(out, variant, seed) / "analysis" / "probes.json"
-    if path.exists():
-        log(f"[analysis] {variant.name} seed {seed}: done, skipped")
-        return
-    episodes = min(spec.episodes, budget.episodes) if budget.episodes else spec.episodes
     env_cfg = mjnav.NavConfig.from_dict(scenario.variant_config(variant)["env"])
-    log(f"[analysis] {variant.name} seed {seed}: probes on {episodes} grid episodes")
-    trained, models = load_trained(policy_dir(scenario, out, variant, seed))
+    trained, models = load_trained(trained_dir)
     check_env_matches(trained.env, env_cfg)
     result = probe_policies(models, trained.policy, env_cfg, episodes, spec.seed, seed)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"variant": variant.name, "train_seed": seed, **result},
-                               indent=1) + "\n")  # fmt: skip
+    _write_text(path, json.dumps({"variant": variant.name, "train_seed": seed, **result},
+                                 indent=1) + "\n")  # fmt: skip
 
 
-def eval_phase(scenario, variant, seed, spec: EvalSpec, out, budget, log) -> None:
-    from learners.evaluation.evaluate import write_json
-
+def eval_job(scenario, variant, seed, spec: EvalSpec, out, budget, log) -> Job | None:
+    """One ``[[eval]]`` setting of one trained policy."""
     path = seed_dir(out, variant, seed) / "eval" / f"{spec.name}.json"
     if path.exists():
         log(f"[eval] {variant.name} seed {seed} {spec.name}: done, skipped")
-        return
+        return None
     episodes = min(spec.episodes, budget.episodes) if budget.episodes else spec.episodes
-    env_cfg = scenario.eval_env(variant, spec)
     channel = "" if spec.channel == "intact" else f", messages {spec.channel}"
-    log(f"[eval] {variant.name} seed {seed} {spec.name}: {episodes} episodes on "
-        f"{spec.backend}{channel}")  # fmt: skip
-    trained = policy_dir(scenario, out, variant, seed)
+    label = (f"[eval] {variant.name} seed {seed} {spec.name}: {episodes} episodes on "
+             f"{spec.backend}{channel}")  # fmt: skip
+    return Job(label, _evaluate,
+               (scenario, variant, seed, spec, policy_dir(scenario, out, variant, seed),
+                episodes, path))  # fmt: skip
+
+
+def _evaluate(scenario, variant, seed, spec: EvalSpec, trained: Path, episodes: int,
+              path: Path) -> None:  # fmt: skip
+    from learners.evaluation.evaluate import to_json
+
+    start = time.perf_counter()
+    env_cfg = scenario.eval_env(variant, spec)
     if spec.backend == "grid" and spec.batched:
         results = _evaluate_batched(trained, env_cfg, episodes, spec, seed)
     else:
@@ -192,21 +276,27 @@ def eval_phase(scenario, variant, seed, spec: EvalSpec, out, budget, log) -> Non
     meta = {"variant": variant.name, "train_seed": seed, "backend": spec.backend,
             "episodes": episodes, "seed": spec.seed, "greedy": spec.greedy,
             "channel": spec.channel, "env": as_dict(env_cfg),
-            "physics": dict(spec.physics)}  # fmt: skip
-    write_json(path, results, meta)
+            "physics": dict(spec.physics),
+            "wall_s": round(time.perf_counter() - start, 1)}  # fmt: skip
+    _write_text(path, json.dumps(to_json(results, meta), indent=2) + "\n")
 
 
-def baseline_phase(scenario, spec: EvalSpec, baseline: str, out, budget, log) -> None:
+def baseline_job(scenario, spec: EvalSpec, baseline: str, out, budget, log) -> Job | None:
     """A baseline on the evaluation's episodes, stored as variant ``baseline-<name>``."""
-    from learners.evaluation.evaluate import evaluate, write_json
-
     path = out / f"baseline-{baseline}" / "seed_0" / "eval" / f"{spec.name}.json"
     if path.exists():
         log(f"[eval] baseline {baseline} {spec.name}: done, skipped")
-        return
+        return None
     episodes = min(spec.episodes, budget.episodes) if budget.episodes else spec.episodes
+    label = f"[eval] baseline {baseline} {spec.name}: {episodes} episodes on {spec.backend}"
+    return Job(label, _play_baseline, (scenario, spec, baseline, episodes, path))
+
+
+def _play_baseline(scenario, spec: EvalSpec, baseline: str, episodes: int, path: Path) -> None:
+    from learners.evaluation.evaluate import evaluate, to_json
+
+    start = time.perf_counter()
     env_cfg = scenario.eval_env(scenario.variants[0], spec)
-    log(f"[eval] baseline {baseline} {spec.name}: {episodes} episodes on {spec.backend}")
     env = mjnav.parallel_env(spec.backend, config=env_cfg, **spec.physics)
     try:
         agent = make_agent(env, baseline=baseline, seed=0)
@@ -215,8 +305,17 @@ def baseline_phase(scenario, spec: EvalSpec, baseline: str, out, budget, log) ->
         env.close()
     meta = {"variant": f"baseline-{baseline}", "train_seed": 0, "backend": spec.backend,
             "episodes": episodes, "seed": spec.seed, "greedy": spec.greedy,
-            "env": as_dict(env_cfg), "physics": dict(spec.physics)}  # fmt: skip
-    write_json(path, results, meta)
+            "env": as_dict(env_cfg), "physics": dict(spec.physics),
+            "wall_s": round(time.perf_counter() - start, 1)}  # fmt: skip
+    _write_text(path, json.dumps(to_json(results, meta), indent=2) + "\n")
+
+
+def _write_text(path: Path, text: str) -> None:
+    """Whole or not at all: a job killed mid-write leaves no file that reads as done."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(path.name + ".partial")
+    partial.write_text(text)
+    partial.replace(path)
 
 
 def _evaluate_batched(run_dir: Path, env_cfg, episodes: int, spec: EvalSpec, seed: int):

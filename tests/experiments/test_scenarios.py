@@ -182,6 +182,28 @@ def test_rerun_skips_what_is_done(tiny_run, capsys):
     assert before == {p: p.stat().st_mtime_ns for p in before}
 
 
+def test_eval_workers_give_the_same_results(tiny_run, tmp_path, capsys):
+    import shutil
+
+    path, out = tiny_run
+    again = tmp_path / "again"
+    shutil.copytree(out, again)
+    written = sorted(p.relative_to(again) for p in again.rglob("eval/*.json"))
+    assert len(written) == 2 * 2 + 1  # two evals per variant and the baseline's
+    for p in written:
+        (again / p).unlink()
+    shutil.rmtree(again / "baseline-random")
+    assert main(["run", str(path), "--out", str(again), "--quiet", "--eval-workers", "2"]) == 0
+    log = capsys.readouterr().out
+    assert log.count("(in a worker)") == 5 and log.count("finished in") == 5
+    for p in written:
+        first, second = (json.loads((root / p).read_text()) for root in (out, again))
+        assert first.pop("wall_s") >= 0 and second.pop("wall_s") >= 0
+        assert first == second, p
+    assert main(["run", str(path), "--out", str(again), "--eval-workers", "0"]) == 2
+    assert "--eval-workers must be at least 1, got 0" in capsys.readouterr().err
+
+
 def test_interrupted_training_resumes_from_its_checkpoint(tiny_run, capsys):
     path, out = tiny_run
     seed = out / "none" / "seed_3"
