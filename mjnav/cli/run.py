@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import shlex
 import sys
 from pathlib import Path
@@ -47,7 +48,9 @@ def run(args: argparse.Namespace) -> int:
     budget = Budget(args.total_steps, args.episodes, args.seeds)
     command = "mjnav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     try:
-        report = run_scenario(scenario, out, budget, command=command, quiet=args.quiet,
+        # Each line as it happens, also when the log goes to a file (a long run's nohup log).
+        log = functools.partial(print, flush=True)
+        report = run_scenario(scenario, out, budget, command=command, log=log, quiet=args.quiet,
                               eval_workers=args.eval_workers)  # fmt: skip
     except TrainingError as exc:  # a worker that kept dying: one line, as mjnav train
         raise UserError(str(exc).splitlines()[0]) from None

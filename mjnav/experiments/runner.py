@@ -173,7 +173,7 @@ class Job:
 
 def run_jobs(jobs: Sequence[Job], workers: int, log: Callable[[str], None]) -> None:
     """Run ``jobs`` here one by one, or in ``workers`` spawned processes (one torch thread
-    each); each job logs its label when it starts here or is handed out, and its wall time
+    each); each job logs its label when it starts here or is queued, and its wall time
     when it ends. A failing job stops the rest (those done are written, and skipped when
     the run resumes) and its error is raised here."""
     if workers == 1 or len(jobs) <= 1:
@@ -185,12 +185,12 @@ def run_jobs(jobs: Sequence[Job], workers: int, log: Callable[[str], None]) -> N
     from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 
     context = multiprocessing.get_context("spawn")  # never fork torch or a renderer
-    pool = ProcessPoolExecutor(min(workers, len(jobs)), mp_context=context,
-                               initializer=_worker_init)  # fmt: skip
+    size = min(workers, len(jobs))
+    pool = ProcessPoolExecutor(size, mp_context=context, initializer=_worker_init)
     try:
         futures = {}
         for job in jobs:
-            log(f"{job.label} (in a worker)")
+            log(f"{job.label} (queued for {size} worker processes)")
             futures[pool.submit(_run_job, job)] = job
         pending = set(futures)
         while pending:

@@ -195,7 +195,7 @@ def test_eval_workers_give_the_same_results(tiny_run, tmp_path, capsys):
     shutil.rmtree(again / "baseline-random")
     assert main(["run", str(path), "--out", str(again), "--quiet", "--eval-workers", "2"]) == 0
     log = capsys.readouterr().out
-    assert log.count("(in a worker)") == 5 and log.count("finished in") == 5
+    assert log.count("(queued for 2 worker processes)") == 5 and log.count("finished in") == 5
     for p in written:
         first, second = (json.loads((root / p).read_text()) for root in (out, again))
         assert first.pop("wall_s") >= 0 and second.pop("wall_s") >= 0
