@@ -44,6 +44,7 @@ issue 9): it sees graphs at evaluation that it never saw in training.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -436,7 +437,13 @@ class RGAEAbstractor(nn.Module):
         generator: torch.Generator | None = None,
     ) -> AbstractedGraph:
         z = self.encoder(h, adjacency)
-        loss = self.reconstruction_loss(z, adjacency, features)
+        # The reconstruction (a (batch, R, N, N) decoding) is only a training loss: acting
+        # without gradients (evaluation, a rollout's bootstrap values) skips it, which made
+        # the RGAE policy's evaluation ~N× faster; its loss then reads NaN, never 0.
+        if torch.is_grad_enabled():
+            loss = self.reconstruction_loss(z, adjacency, features)
+        else:
+            loss = z.new_full((), math.nan)
         return AbstractedGraph(z, adjacency, z.new_ones(z.shape[:-1]), loss)
 
 

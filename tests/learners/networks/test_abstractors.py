@@ -148,6 +148,18 @@ def test_rgae_hands_on_latents_and_the_unchanged_graph(graph):
     assert adjacency_logits.shape == (3, 14, 25, 25) and class_logits.shape == (3, 25, 5)
 
 
+def test_rgae_skips_its_reconstruction_without_gradients(graph):
+    h, adjacency, features = graph
+    rgae = RGAEAbstractor(8, 14, latent=6)
+    trained = rgae(h, adjacency, features)
+    assert torch.isfinite(trained.loss) and trained.loss.requires_grad
+    assert torch.equal(trained.loss, rgae.reconstruction_loss(trained.nodes, adjacency, features))
+    with torch.no_grad():
+        acting = rgae(h, adjacency, features)
+    assert torch.equal(acting.nodes, trained.nodes.detach())  # the same latents for the policy
+    assert torch.isnan(acting.loss)  # not computed: never a silent 0
+
+
 def test_rgae_target_is_the_objects_graph_and_varies_with_the_view(graph):
     h, adjacency, features = graph
     target = RGAEAbstractor(8, 14, latent=6).object_adjacency(adjacency, features)
