@@ -176,15 +176,18 @@ def plot_bars(per_variant: dict[str, dict[int, dict]], path: Path, title: str) -
     import matplotlib.pyplot as plt
 
     variants = list(per_variant)
-    fig, axes = plt.subplots(1, 2, figsize=(7, 3.2), dpi=100)
+    # Baselines in grey, learnt policies in blue; labels slanted and right-aligned so
+    # that long names ("baseline-frontier") do not run into each other.
+    colors = ["#999999" if v.startswith("baseline-") else "#4c72b0" for v in variants]
+    fig, axes = plt.subplots(1, 2, figsize=(7, 3.6), dpi=100)
     for ax, metric in zip(axes, ("reward", "timeout"), strict=True):
         stats = [across_seeds(list(per_variant[v].values()), metric) for v in variants]
         means = [s[0] for s in stats]
         errs = [0.0 if math.isnan(s[1]) else s[1] for s in stats]
-        ax.bar(variants, means, yerr=errs, capsize=4, color="#4c72b0")
+        ax.bar(variants, means, yerr=errs, capsize=4, color=colors)
         ax.set_title(f"{'average reward' if metric == 'reward' else 'timeout'}")
         ax.grid(axis="y", alpha=0.3)
-        ax.tick_params(axis="x", labelrotation=20)
+        plt.setp(ax.get_xticklabels(), rotation=35, ha="right", rotation_mode="anchor")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
