@@ -32,10 +32,12 @@ mjnav run sim2grid_finetune --set 'scenario.physics={ preset = "realistic", pres
   --out runs/sim2grid_finetune_level1 --quiet && copy sim2grid_finetune_level1 sim2grid_finetune_level1
 # Issue 12: the paper's figures at the paper's setting (15×15, density 0.15, 2 robots,
 # 7×7 view, 1024 steps), 3 seeds per variant, 2M decision steps per run on learning_target's
-# recipe (scenarios/paper_fig2_abstraction.toml says why). On 2 cores: Fig. 2 about
-# 75 min per seed (4 h), Fig. 4 about 45 min per seed, Fig. 5 about 95 min per seed; Fig. 3
-# only evaluates Fig. 2's policies. Every command resumes what an earlier sitting left
-# unfinished; to commit a figure part-way, `mjnav report runs/<name>` and copy it.
+# recipe (scenarios/paper_fig2_abstraction.toml says why). On 2 cores (measured): Fig. 2
+# about 75 min per seed (4 h), Fig. 3 38 min (it only evaluates Fig. 2's policies), Fig. 4
+# about 35 min per seed; Fig. 5 about 95 min per seed (estimated). `--eval-workers 2`
+# plays a seed's evaluations in two processes (the same numbers as one). Every command
+# resumes what an earlier sitting left unfinished; to commit a figure part-way,
+# `mjnav report runs/<name>` and copy it.
 mjnav run paper_fig2_abstraction --eval-workers 2 --quiet && copy paper_fig2_abstraction paper_fig2_abstraction
 mjnav run paper_fig3_generalization --eval-workers 2 --quiet && copy paper_fig3_generalization paper_fig3_generalization
 mjnav run paper_fig4_relations --eval-workers 2 --quiet && copy paper_fig4_relations paper_fig4_relations
