@@ -110,6 +110,13 @@ def to_json(results: dict[str, Estimate], meta: dict[str, Any]) -> dict[str, Any
 
 
 def write_json(path: str | Path, results: dict[str, Estimate], meta: dict[str, Any]) -> None:
-    path = Path(path)
+    write_text_atomic(Path(path), json.dumps(to_json(results, meta), indent=2) + "\n")
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Whole or not at all: a writer killed mid-write leaves no file that reads as done
+    (``mjnav run`` skips an evaluation whose JSON exists)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(to_json(results, meta), indent=2) + "\n")
+    partial = path.with_name(path.name + ".partial")
+    partial.write_text(text)
+    partial.replace(path)

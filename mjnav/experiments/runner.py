@@ -179,7 +179,7 @@ def run_jobs(jobs: Sequence[Job], workers: int, log: Callable[[str], None]) -> N
     if workers == 1 or len(jobs) <= 1:
         for job in jobs:
             log(job.label)
-            _timed(log, job)
+            _finished(log, job, _run_job(job))
         return
     import multiprocessing
     from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
@@ -196,8 +196,7 @@ def run_jobs(jobs: Sequence[Job], workers: int, log: Callable[[str], None]) -> N
         while pending:
             done, pending = wait(pending, return_when=FIRST_EXCEPTION)
             for future in done:
-                seconds = future.result()  # raises a job's error here
-                log(f"{futures[future].label.split(':')[0]}: finished in {seconds:.0f} s")
+                _finished(log, futures[future], future.result())  # raises a job's error here
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
 
@@ -214,8 +213,7 @@ def _run_job(job: Job) -> float:
     return time.perf_counter() - start
 
 
-def _timed(log: Callable[[str], None], job: Job) -> None:
-    seconds = _run_job(job)
+def _finished(log: Callable[[str], None], job: Job, seconds: float) -> None:
     log(f"{job.label.split(':')[0]}: finished in {seconds:.0f} s")
 
 
@@ -236,6 +234,7 @@ def analysis_job(scenario, variant, seed, out, budget, log) -> Job | None:
 
 
 def _analyse(scenario, variant, seed, trained_dir: Path, episodes: int, path: Path) -> None:
+    from learners.evaluation.evaluate import write_text_atomic
     from learners.evaluation.probes import probe_policies
     from mjnav.experiments.training import check_env_matches, load_trained
 
@@ -244,8 +243,8 @@ def _analyse(scenario, variant, seed, trained_dir: Path, episodes: int, path: Pa
     trained, models = load_trained(trained_dir)
     check_env_matches(trained.env, env_cfg)
     result = probe_policies(models, trained.policy, env_cfg, episodes, spec.seed, seed)
-    _write_text(path, json.dumps({"variant": variant.name, "train_seed": seed, **result},
-                                 indent=1) + "\n")  # fmt: skip
+    write_text_atomic(path, json.dumps({"variant": variant.name, "train_seed": seed, **result},
+                                       indent=1) + "\n")  # fmt: skip
 
 
 def eval_job(scenario, variant, seed, spec: EvalSpec, out, budget, log) -> Job | None:
@@ -265,7 +264,7 @@ def eval_job(scenario, variant, seed, spec: EvalSpec, out, budget, log) -> Job |
 
 def _evaluate(scenario, variant, seed, spec: EvalSpec, trained: Path, episodes: int,
               path: Path) -> None:  # fmt: skip
-    from learners.evaluation.evaluate import to_json
+    from learners.evaluation.evaluate import write_json
 
     start = time.perf_counter()
     env_cfg = scenario.eval_env(variant, spec)
@@ -278,7 +277,7 @@ def _evaluate(scenario, variant, seed, spec: EvalSpec, trained: Path, episodes: 
             "channel": spec.channel, "env": as_dict(env_cfg),
             "physics": dict(spec.physics),
             "wall_s": round(time.perf_counter() - start, 1)}  # fmt: skip
-    _write_text(path, json.dumps(to_json(results, meta), indent=2) + "\n")
+    write_json(path, results, meta)
 
 
 def baseline_job(scenario, spec: EvalSpec, baseline: str, out, budget, log) -> Job | None:
@@ -293,7 +292,7 @@ def baseline_job(scenario, spec: EvalSpec, baseline: str, out, budget, log) -> J
 
 
 def _play_baseline(scenario, spec: EvalSpec, baseline: str, episodes: int, path: Path) -> None:
-    from learners.evaluation.evaluate import evaluate, to_json
+    from learners.evaluation.evaluate import evaluate, write_json
 
     start = time.perf_counter()
     env_cfg = scenario.eval_env(scenario.variants[0], spec)
@@ -307,15 +306,7 @@ def _play_baseline(scenario, spec: EvalSpec, baseline: str, episodes: int, path:
             "episodes": episodes, "seed": spec.seed, "greedy": spec.greedy,
             "env": as_dict(env_cfg), "physics": dict(spec.physics),
             "wall_s": round(time.perf_counter() - start, 1)}  # fmt: skip
-    _write_text(path, json.dumps(to_json(results, meta), indent=2) + "\n")
-
-
-def _write_text(path: Path, text: str) -> None:
-    """Whole or not at all: a job killed mid-write leaves no file that reads as done."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(path.name + ".partial")
-    partial.write_text(text)
-    partial.replace(path)
+    write_json(path, results, meta)
 
 
 def _evaluate_batched(run_dir: Path, env_cfg, episodes: int, spec: EvalSpec, seed: int):
