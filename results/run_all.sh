@@ -41,4 +41,6 @@ mjnav run sim2grid_finetune --set 'scenario.physics={ preset = "realistic", pres
 mjnav run paper_fig2_abstraction --eval-workers 2 --quiet && copy paper_fig2_abstraction paper_fig2_abstraction
 mjnav run paper_fig3_generalization --eval-workers 2 --quiet && copy paper_fig3_generalization paper_fig3_generalization
 mjnav run paper_fig4_relations --eval-workers 2 --quiet && copy paper_fig4_relations paper_fig4_relations
+# Fig. 4's remote4 without abstraction (1 seed, about 15 min): relations or abstractor?
+mjnav run paper_fig4_diagnosis --eval-workers 2 --quiet && copy paper_fig4_diagnosis paper_fig4_diagnosis
 mjnav run paper_fig5_comm --eval-workers 2 --quiet && copy paper_fig5_comm paper_fig5_comm
