@@ -6,7 +6,8 @@ training curves and ``<variant>/seed_<s>/eval/<name>.json`` evaluations) and wri
 
 - ``curve_<metric>.png``: a metric of the periodic evaluations against training
   steps, one line per variant, the mean over seeds with its 95% interval shaded
-  (Fig. 2 and 5a: average reward; Fig. 5b: timeout);
+  (clipped to [0, 1] for a fraction such as team success; Fig. 2 and 5a: average
+  reward; Fig. 5b: timeout);
 - ``bars_<eval>.png``: average reward and timeout per variant for one evaluation
   (Fig. 3: density 0.25; Fig. 4: per relation set).
 
@@ -27,6 +28,9 @@ from typing import Any
 
 import numpy as np
 
+FRACTIONS = ("timeout", "team_success", "agent_success", "spl")
+"""Metrics bounded by [0, 1]: their curves' shaded intervals are clipped to it (two seeds'
+t-interval easily reaches past 1)."""
 TABLE_METRICS = ("reward", "timeout", "team_success", "spl", "episode_length", "collisions")
 TRANSFER_METRICS = (
     "team_success",
@@ -122,6 +126,14 @@ X_LABELS = {
 }
 
 
+def curve_band(metric: str, mean: np.ndarray, ci: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The shaded interval of a curve, ``mean ± ci``, clipped to [0, 1] for ``FRACTIONS``."""
+    low, high = mean - ci, mean + ci
+    if metric in FRACTIONS:
+        return np.clip(low, 0.0, 1.0), np.clip(high, 0.0, 1.0)
+    return low, high
+
+
 def plot_curves(
     curves: dict, metric: str, path: Path, title: str, x: str = "step",
     baselines: dict[str, float] | None = None,
@@ -151,7 +163,7 @@ def plot_curves(
             markersize=3,
             label=f"{variant} ({len(per_seed)} seed{'s' if len(per_seed) > 1 else ''})",
         )
-        ax.fill_between(steps, mean - ci, mean + ci, alpha=0.2)
+        ax.fill_between(steps, *curve_band(metric, mean, ci), alpha=0.2)
         drawn = True
     for k, (name, value) in enumerate((baselines or {}).items()):
         if drawn and not math.isnan(value):

@@ -269,3 +269,15 @@ def test_curves_leave_out_a_seed_still_training_beside_finished_ones(tmp_path):
     curves = read_curves(tmp_path)
     assert sorted(curves["a"]) == [0] and len(curves["a"][0]) == 3
     assert sorted(curves["b"]) == [0]  # no finished seed: the run in progress is shown
+
+
+def test_a_fractions_curve_band_stays_in_zero_one_and_reward_is_not_clipped():
+    from mjnav.experiments.report import curve_band
+
+    mean, ci = np.array([0.05, 0.5, 0.97]), np.array([0.2, 0.1, 0.2])
+    low, high = curve_band("team_success", mean, ci)
+    np.testing.assert_allclose(low, [0.0, 0.4, 0.77])
+    np.testing.assert_allclose(high, [0.25, 0.6, 1.0])
+    low, high = curve_band("reward", mean, ci)
+    np.testing.assert_allclose(low, mean - ci)
+    np.testing.assert_allclose(high, mean + ci)
