@@ -35,7 +35,7 @@ mjnav run sim2grid_finetune --set 'scenario.physics={ preset = "realistic", pres
 # recipe (scenarios/paper_fig2_abstraction.toml says why). On 2 cores (measured): Fig. 2
 # about 75 min per seed (4 h), Fig. 3 38 min (it only evaluates Fig. 2's policies), Fig. 4
 # about 35 min per seed; Fig. 5 about 80–90 min per seed (seed 0: training 84 min, partly
-# beside other jobs; seed 1, quiet: 76 min; evaluations 8 min). `--eval-workers 2`
+# beside other jobs; seeds 1 and 2, quiet: 76 and 79 min; evaluations 8 min). `--eval-workers 2`
 # plays a seed's evaluations in two processes (the same numbers as one). Every command
 # resumes what an earlier sitting left unfinished; to commit a figure part-way,
 # `mjnav report runs/<name>` and copy it.
