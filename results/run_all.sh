@@ -45,3 +45,5 @@ mjnav run paper_fig4_relations --eval-workers 2 --quiet && copy paper_fig4_relat
 # Fig. 4's remote4 without abstraction (1 seed, about 15 min): relations or abstractor?
 mjnav run paper_fig4_diagnosis --eval-workers 2 --quiet && copy paper_fig4_diagnosis paper_fig4_diagnosis
 mjnav run paper_fig5_comm --eval-workers 2 --quiet && copy paper_fig5_comm paper_fig5_comm
+# How far 2M is from the plateau: Fig. 2's none at 4M and 8M steps (seed 0, about 65 min).
+mjnav run paper_budget --eval-workers 2 --quiet && copy paper_budget paper_budget
