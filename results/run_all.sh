@@ -47,3 +47,5 @@ mjnav run paper_fig4_diagnosis --eval-workers 2 --quiet && copy paper_fig4_diagn
 mjnav run paper_fig5_comm --eval-workers 2 --quiet && copy paper_fig5_comm paper_fig5_comm
 # How far 2M is from the plateau: Fig. 2's none at 4M and 8M steps (seed 0, about 65 min).
 mjnav run paper_budget --eval-workers 2 --quiet && copy paper_budget paper_budget
+# The same in a smaller world: 9×9, 128-step episodes, none at 1M / 2M / 4M (about 40 min).
+mjnav run paper_budget_9x9 --eval-workers 2 --quiet && copy paper_budget_9x9 paper_budget_9x9
