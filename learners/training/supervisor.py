@@ -182,7 +182,9 @@ class RunLoop:
         self.last_checkpoint = time.monotonic()
         self.next_eval = (c.step // cfg.eval_every + 1) * cfg.eval_every
         self.window: list[dict[str, float]] = []
-        self.row: dict[str, Any] = {}
+        # A resumed run whose checkpoint already had its evaluation keeps that row, so
+        # that finishing it adds no second row at the same step to the curve.
+        self.row: dict[str, Any] = curve_row(state.run_dir / "metrics.csv", c.step)
 
     def wall_seconds(self) -> float:
         """Training wall time of the run, resumed sittings included."""
@@ -276,6 +278,19 @@ def trim_csv(path: Path, step: int) -> None:
     path.unlink()
     for row in rows:
         append_csv(path, row)
+
+
+def curve_row(path: Path, step: int) -> dict[str, Any]:
+    """The row of the curve at ``path`` evaluated at ``step`` (numbers, as
+    ``evaluate_now`` gives them), or {} when there is none."""
+    if not path.exists():
+        return {}
+    with path.open(newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["step"] and int(r["step"]) == step]
+    if not rows:
+        return {}
+    counts = ("step", "agent_steps", "updates", "episodes")
+    return {k: (int(v) if k in counts else float(v)) for k, v in rows[-1].items() if v != ""}
 
 
 def record_evaluation(state: RunState, writer: Any, bar: Any) -> dict[str, Any]:

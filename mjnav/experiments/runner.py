@@ -3,7 +3,9 @@
 Phases, each skipped when its output already exists:
 
 1. train every variant × seed, seed by seed (``<out>/<variant>/seed_<s>/``; a run interrupted
-   mid-way resumes from its checkpoint, a finished one has ``train_done.json``);
+   mid-way resumes from its checkpoint, a finished one has ``train_done.json``; a run
+   whose ``config.json`` differs from what the scenario and flags now ask for, e.g.
+   another ``--total-steps``, is refused before anything is written: ``check_same_recipe``);
 2. when a seed's variants are trained, evaluate each in every ``[[eval]]`` setting
    (``<out>/<variant>/seed_<s>/eval/<name>.json``) and probe it (``[analysis]``), and with
    the first seed play the baselines on the same episodes: one job each, run here or in
@@ -89,6 +91,11 @@ def run_scenario(
         raise ValueError(f"eval_workers must be at least 1, got {eval_workers}")
     out.mkdir(parents=True, exist_ok=True)
     seeds = scenario.header.seeds[: budget.seeds] if budget.seeds else scenario.header.seeds
+    for seed in seeds:  # before anything is written: refuse runs started on other settings
+        for variant in scenario.variants:
+            if not reused_from(scenario, variant):
+                spec = variant_spec(scenario, variant, seed, budget)
+                check_same_recipe(seed_dir(out, variant, seed), spec.to_dict())
     _write_meta(scenario, out, command, budget, seeds)
     # Seed by seed: after each sitting every variant has the same seeds done, so a
     # figure produced over several sittings compares like with like at every stage.
@@ -116,10 +123,23 @@ def run_scenario(
 def train_phase(scenario, variant, seed, out, budget, log, quiet) -> None:
     train = trainer(scenario.header.trainer)  # ray joins RAY_ADDRESS when set (docs/ray.md)
     directory = seed_dir(out, variant, seed)
+    spec = variant_spec(scenario, variant, seed, budget)
+    check_same_recipe(directory, spec.to_dict())
     done = directory / "train_done.json"
     if done.exists():
         log(f"[train] {variant.name} seed {seed}: done, skipped")
         return
+    resumed = (directory / "checkpoint.pt").exists()
+    log(
+        f"[train] {variant.name} seed {seed}: {'resuming' if resumed else 'starting'} "
+        f"({spec.a3c.total_steps:,} steps, {spec.a3c.workers} workers)"
+    )
+    row = train(spec, directory, quiet=quiet)
+    done.write_text(json.dumps(row, indent=2) + "\n")
+
+
+def variant_spec(scenario: Scenario, variant: Variant, seed: int, budget: Budget) -> Any:
+    """The ``TrainSpec`` of one variant × seed: its tables with the budget's caps."""
     tables = scenario.variant_config(variant)
     if budget.total_steps is not None:
         tables["train"] = {**tables["train"], "total_steps": budget.total_steps}
@@ -132,15 +152,54 @@ def train_phase(scenario, variant, seed, out, budget, log, quiet) -> None:
                 tables["train"].get("eval_episodes", budget.episodes), budget.episodes
             ),
         }
-    spec = train_spec(tables, seed=seed, backend=scenario.header.backend,
+    return train_spec(tables, seed=seed, backend=scenario.header.backend,
                       physics=scenario.header.physics)  # fmt: skip
-    resumed = (directory / "checkpoint.pt").exists()
-    log(
-        f"[train] {variant.name} seed {seed}: {'resuming' if resumed else 'starting'} "
-        f"({spec.a3c.total_steps:,} steps, {spec.a3c.workers} workers)"
-    )
-    row = train(spec, directory, quiet=quiet)
-    done.write_text(json.dumps(row, indent=2) + "\n")
+
+
+#: ``[train]`` keys a run may resume with changed: they do not change what it learns.
+OPERATIONAL_KEYS = frozenset({"minutes", "checkpoint_every_s", "max_restarts", "worker_timeout_s"})
+
+
+def recipe_differences(saved: dict[str, Any], asked: dict[str, Any]) -> list[str]:
+    """``table.key: run X, asked Y`` for every setting two ``TrainSpec.to_dict`` differ
+    in, but ``OPERATIONAL_KEYS``; keys that only one side has (a config written by an
+    older or newer mjnav) are not compared. The ``a3c`` table is named ``train``, as in
+    the scenario files."""
+    asked = json.loads(json.dumps(asked))  # tuples as lists, as config.json has them
+    diffs = []
+    for table in sorted(set(saved) & set(asked)):
+        old, new = saved[table], asked[table]
+        name = "train" if table == "a3c" else table
+        if isinstance(old, dict) and isinstance(new, dict):
+            diffs += [f"{name}.{k}: run {old[k]!r}, asked {new[k]!r}"
+                      for k in sorted(set(old) & set(new))
+                      if old[k] != new[k] and not (table == "a3c" and k in OPERATIONAL_KEYS)]  # fmt: skip
+        elif old != new:
+            diffs.append(f"{name}: run {old!r}, asked {new!r}")
+    return diffs
+
+
+def check_same_recipe(directory: Path, asked: dict[str, Any]) -> None:
+    """Refuse to skip or resume a run in ``directory`` that was started with other
+    settings (its ``config.json``) than the scenario and flags now ask for: a finished
+    2M-step run must not stand in a report for the 8M steps of ``--total-steps``, nor an
+    interrupted one continue on another schedule."""
+    path = directory / "config.json"
+    if not path.exists():
+        return
+    try:
+        saved = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise UserError(
+            f"{str(path)!r} is not valid JSON ({exc}); remove the run to retrain it"
+        ) from None
+    diffs = recipe_differences(saved, asked)
+    if diffs:
+        shown = "; ".join(diffs[:4]) + (f"; and {len(diffs) - 4} more" if len(diffs) > 4 else "")
+        raise UserError(
+            f"{str(directory)!r} was trained with other settings than asked ({shown}): "
+            "give the new settings their own --out, or rerun with the run's own"
+        )
 
 
 def require_trained(scenario: Scenario, variant: Variant, seed: int, out: Path) -> None:

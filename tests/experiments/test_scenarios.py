@@ -209,14 +209,27 @@ def test_interrupted_training_resumes_from_its_checkpoint(tiny_run, capsys):
     seed = out / "none" / "seed_3"
     (seed / "train_done.json").unlink()
     (seed / "eval" / "grid.json").unlink()
-    steps_before = [
-        int(r.split(",")[0]) for r in (seed / "metrics.csv").read_text().splitlines()[1:]
-    ]
-    assert main(["run", str(path), "--out", str(out), "--quiet", "--total-steps", "120"]) == 0
+    curve_before = (seed / "metrics.csv").read_text()
+    assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
     assert "none seed 3: resuming" in capsys.readouterr().out
-    steps = [int(r.split(",")[0]) for r in (seed / "metrics.csv").read_text().splitlines()[1:]]
-    assert steps[: len(steps_before)] == steps_before and steps[-1] >= 120 > steps_before[-1]
-    assert (seed / "eval" / "grid.json").exists()
+    # the checkpoint already holds the whole budget: nothing is trained again or lost
+    assert (seed / "metrics.csv").read_text() == curve_before
+    assert (seed / "train_done.json").exists() and (seed / "eval" / "grid.json").exists()
+
+
+def test_a_run_with_other_settings_is_neither_skipped_nor_resumed(tiny_run, capsys):
+    path, out = tiny_run
+    before = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}
+    # a finished 60-step run must not stand in for 120 steps, nor one resume on another
+    # schedule; the refusal names the setting and changes nothing
+    assert main(["run", str(path), "--out", str(out), "--quiet", "--total-steps", "120"]) == 2
+    err = capsys.readouterr().err
+    assert "train.total_steps: run 60, asked 120" in err and "--out" in err
+    assert len(err.strip().splitlines()) == 1
+    assert main(["run", str(path), "--out", str(out), "--quiet",
+                 "--set", "train.lr=0.01"]) == 2  # fmt: skip
+    assert "train.lr: run 0.0001, asked 0.01" in capsys.readouterr().err
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()} == before
 
 
 def test_eval_video_transfer_and_report_commands(tiny_run, tmp_path, capsys):
