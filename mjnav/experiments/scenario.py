@@ -36,6 +36,21 @@ A scenario can also evaluate policies it does not train: ``[scenario] train_from
 another run for all its variants (Fig. 3 on Fig. 2's policies), a variant's ``policies``
 names one run's variant (Fig. 4's all14 is Fig. 2's MLP).
 
+A scenario can extend another (``[scenario] extends = "paper_fig2_abstraction"``, a
+shipped name, a file beside it, or a path): it starts from that file's tables, its own
+keys replace the parent's key by key in ``[scenario]``, ``[env]``, ``[policy]``,
+``[train]``, ``[video]``, ``[report]`` and ``[analysis]``, and its ``[[variant]]``,
+``[[eval]]`` and ``[[claim]]`` entries replace the parent's entry of the same name
+whole, or are added after them. It must name itself (``[scenario] name``), so its runs
+never land in the parent's folder::
+
+    [scenario]
+    extends = "paper_fig2_abstraction"
+    name = "paper_fig2_abstraction_8m"
+
+    [train]
+    total_steps = 8000000
+
 Every key is validated when the file is loaded: the configuration of every variant
 and of every evaluation is built once, so a typo fails before any training starts.
 """
@@ -275,6 +290,7 @@ def load_scenario(
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    data = _extend(path, data, (path.resolve(),))
     for text in overrides:
         table, name, value = parse_override(text)
         data.setdefault(table, {})[name] = value
@@ -297,6 +313,59 @@ def load_scenario(
     if validate:
         validate_scenario(scenario)
     return scenario
+
+
+#: Tables an extending scenario merges key by key, and arrays of tables it merges by name.
+MERGED_TABLES = ("scenario", "env", "policy", "train", "video", "report", "analysis")
+NAMED_ENTRIES = ("variant", "eval", "claim")
+
+
+def _extend(path: Path, data: dict[str, Any], chain: tuple[Path, ...]) -> dict[str, Any]:
+    """``data`` merged onto the scenario its ``[scenario] extends`` names (recursively)."""
+    header = data.get("scenario", {})
+    if not isinstance(header, Mapping) or "extends" not in header:
+        return data
+    parent_name = header["extends"]
+    if not isinstance(parent_name, str) or not parent_name:
+        raise ConfigError(
+            f"{path}: [scenario] extends={parent_name!r} is invalid: expected a scenario name "
+            "or file"
+        )
+    if "name" not in header:
+        raise ConfigError(
+            f"{path}: [scenario] extends {parent_name!r} but has no name of its own: its runs "
+            "would land in the parent's folder"
+        )
+    beside_it = path.parent / f"{parent_name}.toml"
+    parent_path = beside_it if beside_it.is_file() else find_scenario(parent_name)
+    if parent_path.resolve() in chain:
+        cycle = " → ".join(p.name for p in (*chain, parent_path.resolve()))
+        raise ConfigError(f"{path}: [scenario] extends makes a cycle: {cycle}")
+    try:
+        parent = tomllib.loads(parent_path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{parent_path}: not valid TOML: {exc}") from None
+    parent = _extend(parent_path, parent, (*chain, parent_path.resolve()))
+    merged: dict[str, Any] = dict(parent)
+    for key, value in data.items():
+        if key in MERGED_TABLES and isinstance(value, Mapping):
+            base = parent.get(key, {})
+            merged[key] = {**(base if isinstance(base, Mapping) else {}), **value}
+        elif key in NAMED_ENTRIES and isinstance(value, list):
+            entries = list(_list(parent_path, parent, key))
+            names = [e.get("name") if isinstance(e, Mapping) else None for e in entries]
+            for entry in value:
+                name = entry.get("name") if isinstance(entry, Mapping) else None
+                if name is not None and name in names:
+                    entries[names.index(name)] = entry
+                else:
+                    entries.append(entry)
+                    names.append(name)
+            merged[key] = entries
+        else:
+            merged[key] = value
+    merged["scenario"] = {k: v for k, v in merged["scenario"].items() if k != "extends"}
+    return merged
 
 
 def _section(path: Path, name: str, cls: type, values: Any, required: bool = False) -> Any:

@@ -350,3 +350,51 @@ def test_overrides_replace_base_values_and_are_checked(tmp_path):
         load_scenario(path, overrides=["size=9"])
     with pytest.raises(ConfigError, match="sise"):
         load_scenario(path, overrides=["env.sise=9"])
+
+
+def test_a_scenario_extends_another_table_by_table_and_entry_by_name(tmp_path):
+    (tmp_path / "tiny.toml").write_text(TINY)
+    child = tmp_path / "longer.toml"
+    child.write_text(
+        """
+[scenario]
+extends = "tiny"
+name = "tiny_longer"
+
+[train]
+total_steps = 120
+
+[[variant]]
+name = "mlp"
+policy = { abstractor = "rgae" }
+
+[[variant]]
+name = "flat"
+policy = { encoder = "flat", abstractor = "none" }
+"""
+    )
+    parent, scenario = load_scenario(tmp_path / "tiny.toml"), load_scenario(child)
+    assert scenario.name == "tiny_longer" and scenario.header.seeds == parent.header.seeds
+    assert scenario.train == {**parent.train, "total_steps": 120}
+    assert scenario.env == parent.env and scenario.evals == parent.evals
+    assert [v.name for v in scenario.variants] == ["none", "mlp", "flat"]
+    assert scenario.variant_config(scenario.variant("mlp"))["policy"]["abstractor"] == "rgae"
+    assert scenario.variant("none") == parent.variant("none")
+    # overrides apply after the merge
+    assert load_scenario(child, overrides=["train.lr=0.01"]).train["total_steps"] == 120
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ('[scenario]\nextends = "tiny"\n', "no name of its own"),
+        ('[scenario]\nextends = "nowhere"\nname = "x"\n', "unknown scenario 'nowhere'"),
+        ('[scenario]\nextends = 3\nname = "x"\n', "extends=3 is invalid"),
+        ('[scenario]\nextends = "child"\nname = "x"\n', "cycle: child.toml → child.toml"),
+    ],
+)
+def test_a_bad_extends_names_the_problem(tmp_path, text, match):
+    (tmp_path / "tiny.toml").write_text(TINY)
+    (tmp_path / "child.toml").write_text(text)
+    with pytest.raises(ConfigError, match=match):
+        load_scenario(tmp_path / "child.toml")
