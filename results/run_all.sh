@@ -45,7 +45,25 @@ mjnav run paper_fig4_relations --eval-workers 2 --quiet && copy paper_fig4_relat
 # Fig. 4's remote4 without abstraction (1 seed, about 15 min): relations or abstractor?
 mjnav run paper_fig4_diagnosis --eval-workers 2 --quiet && copy paper_fig4_diagnosis paper_fig4_diagnosis
 mjnav run paper_fig5_comm --eval-workers 2 --quiet && copy paper_fig5_comm paper_fig5_comm
-# How far 2M is from the plateau: Fig. 2's none at 4M and 8M steps (seed 0, about 65 min).
+# How far 2M is from the plateau: Fig. 2's none at 4M and 8M steps, flat at 4M / 8M / 16M,
+# mlp at 4M (seed 0; training 1,244 + 2,413 s for none, 324 + 491 + 945 s for flat).
 mjnav run paper_budget --eval-workers 2 --quiet && copy paper_budget paper_budget
 # The same in a smaller world: 9×9, 128-step episodes, none at 1M / 2M / 4M (about 40 min).
 mjnav run paper_budget_9x9 --eval-workers 2 --quiet && copy paper_budget_9x9 paper_budget_9x9
+# Fig. 2 on 8M steps a run, where its best variant's curve has flattened (paper_budget):
+# about 4.5 h of training a seed, made over several sittings. Its seed-0 none and flat
+# runs are paper_budget's none_8m and flat_8m (the same settings, checked by mjnav run).
+mkdir -p runs/paper_fig2_abstraction_8m/none runs/paper_fig2_abstraction_8m/flat
+for v in none flat; do
+  to="runs/paper_fig2_abstraction_8m/$v/seed_0"
+  [ -e "$to" ] || { cp -r "runs/paper_budget/${v}_8m/seed_0" "$to" && rm -rf "$to/eval"; }
+done
+mjnav run paper_fig2_abstraction_8m --eval-workers 2 --quiet \
+  && copy paper_fig2_abstraction_8m paper_fig2_abstraction_8m
+# Figs. 3, 4 and 5 on the same 8M budget (Fig. 3 and Fig. 4's all14 on Fig. 2's 8M
+# policies): about 3 h (Fig. 4) and 5.5 h (Fig. 5) of training a seed.
+mjnav run paper_fig3_generalization_8m --eval-workers 2 --quiet \
+  && copy paper_fig3_generalization_8m paper_fig3_generalization_8m
+mjnav run paper_fig4_relations_8m --eval-workers 2 --quiet \
+  && copy paper_fig4_relations_8m paper_fig4_relations_8m
+mjnav run paper_fig5_comm_8m --eval-workers 2 --quiet && copy paper_fig5_comm_8m paper_fig5_comm_8m
