@@ -61,7 +61,7 @@ done
 mjnav run paper_fig2_abstraction_8m --eval-workers 2 --quiet \
   && copy paper_fig2_abstraction_8m paper_fig2_abstraction_8m
 # Figs. 3, 4 and 5 on the same 8M budget (Fig. 3 and Fig. 4's all14 on Fig. 2's 8M
-# policies): about 3 h (Fig. 4) and 5.5 h (Fig. 5) of training a seed.
+# policies): about 2 h (Fig. 4) and 5.5 h (Fig. 5) of training a seed.
 mjnav run paper_fig3_generalization_8m --eval-workers 2 --quiet \
   && copy paper_fig3_generalization_8m paper_fig3_generalization_8m
 mjnav run paper_fig4_relations_8m --eval-workers 2 --quiet \
