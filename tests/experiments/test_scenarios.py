@@ -398,3 +398,19 @@ def test_a_bad_extends_names_the_problem(tmp_path, text, match):
     (tmp_path / "child.toml").write_text(text)
     with pytest.raises(ConfigError, match=match):
         load_scenario(tmp_path / "child.toml")
+
+
+def test_recipe_differences_ignore_operational_keys_and_keys_one_side_lacks():
+    from mjnav.experiments.runner import recipe_differences
+
+    saved = {"env": {"size": [15, 15]}, "a3c": {"lr": 0.0005, "minutes": None, "old": 1},
+             "backend": "grid"}  # fmt: skip
+    same = {"env": {"size": (15, 15)}, "a3c": {"lr": 0.0005, "minutes": 30.0, "new": 2},
+            "backend": "grid"}  # fmt: skip
+    assert recipe_differences(saved, same) == []
+    other = {"env": {"size": (9, 9)}, "a3c": {"lr": 0.001}, "backend": "mujoco"}
+    assert sorted(recipe_differences(saved, other)) == [
+        "backend: run 'grid', asked 'mujoco'",
+        "env.size: run [15, 15], asked [9, 9]",
+        "train.lr: run 0.0005, asked 0.001",
+    ]
