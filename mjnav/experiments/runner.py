@@ -91,11 +91,7 @@ def run_scenario(
         raise ValueError(f"eval_workers must be at least 1, got {eval_workers}")
     out.mkdir(parents=True, exist_ok=True)
     seeds = scenario.header.seeds[: budget.seeds] if budget.seeds else scenario.header.seeds
-    for seed in seeds:  # before anything is written: refuse runs started on other settings
-        for variant in scenario.variants:
-            if not reused_from(scenario, variant):
-                spec = variant_spec(scenario, variant, seed, budget)
-                check_same_recipe(seed_dir(out, variant, seed), spec.to_dict())
+    check_runs(scenario, out, budget, seeds)  # before anything is written
     _write_meta(scenario, out, command, budget, seeds)
     # Seed by seed: after each sitting every variant has the same seeds done, so a
     # figure produced over several sittings compares like with like at every stage.
@@ -118,6 +114,25 @@ def run_scenario(
     if scenario.video is not None:
         video_phase(scenario, out, seeds[0], log)
     return report_phase(scenario, out)
+
+
+def check_runs(scenario: Scenario, out: Path, budget: Budget, seeds: Sequence[int]) -> None:
+    """``check_same_recipe`` on every run the scenario would skip, resume or reuse: its
+    own, and those its ``policies`` and ``train_from`` name (where they exist yet). A
+    reused run is held to its env and policy, and to the ``[train]`` keys the scenario
+    (or a budget flag) states: Fig. 3 states none, Fig. 4's 8M file states its budget."""
+    for seed in seeds:
+        for variant in scenario.variants:
+            asked = variant_spec(scenario, variant, seed, budget).to_dict()
+            if reused_from(scenario, variant):
+                stated = set(scenario.variant_config(variant)["train"])
+                stated |= {"total_steps", "eval_every"} if budget.total_steps is not None else set()
+                stated |= {"eval_episodes"} if budget.episodes is not None else set()
+                asked = {"env": asked["env"], "policy": asked["policy"],
+                         "a3c": {k: v for k, v in asked["a3c"].items() if k in stated}}  # fmt: skip
+            hint = (f"point {variant.name}'s policies (or train_from) at a run trained so"
+                    if reused_from(scenario, variant) else "")  # fmt: skip
+            check_same_recipe(policy_dir(scenario, out, variant, seed), asked, hint)
 
 
 def train_phase(scenario, variant, seed, out, budget, log, quiet) -> None:
@@ -156,8 +171,9 @@ def variant_spec(scenario: Scenario, variant: Variant, seed: int, budget: Budget
                       physics=scenario.header.physics)  # fmt: skip
 
 
-#: ``[train]`` keys a run may resume with changed: they do not change what it learns.
-OPERATIONAL_KEYS = frozenset({"minutes", "checkpoint_every_s", "max_restarts", "worker_timeout_s"})
+#: ``[train]`` keys a run may resume with changed: they do not change what it learns
+#: (``minutes`` does: it ends the run and, with a linear schedule, sets its pace).
+OPERATIONAL_KEYS = frozenset({"checkpoint_every_s", "max_restarts", "worker_timeout_s"})
 
 
 def recipe_differences(saved: dict[str, Any], asked: dict[str, Any]) -> list[str]:
@@ -179,13 +195,17 @@ def recipe_differences(saved: dict[str, Any], asked: dict[str, Any]) -> list[str
     return diffs
 
 
-def check_same_recipe(directory: Path, asked: dict[str, Any]) -> None:
-    """Refuse to skip or resume a run in ``directory`` that was started with other
+def check_same_recipe(directory: Path, asked: dict[str, Any], hint: str = "") -> None:
+    """Refuse to skip, resume or reuse a run in ``directory`` that was started with other
     settings (its ``config.json``) than the scenario and flags now ask for: a finished
     2M-step run must not stand in a report for the 8M steps of ``--total-steps``, nor an
-    interrupted one continue on another schedule."""
+    interrupted one continue on another schedule. ``asked`` may hold only some tables
+    (a ``train_from`` run is compared on env and policy). A directory with no checkpoint
+    yet (killed before its first) is not checked: it starts afresh anyway."""
     path = directory / "config.json"
-    if not path.exists():
+    if not path.exists() or not (
+        (directory / "checkpoint.pt").exists() or (directory / "train_done.json").exists()
+    ):
         return
     try:
         saved = json.loads(path.read_text())
@@ -198,7 +218,7 @@ def check_same_recipe(directory: Path, asked: dict[str, Any]) -> None:
         shown = "; ".join(diffs[:4]) + (f"; and {len(diffs) - 4} more" if len(diffs) > 4 else "")
         raise UserError(
             f"{str(directory)!r} was trained with other settings than asked ({shown}): "
-            "give the new settings their own --out, or rerun with the run's own"
+            + (hint or "give the new settings their own --out, or rerun with the run's own")
         )
 
 
@@ -410,7 +430,7 @@ def video_phase(scenario: Scenario, out: Path, seed: int, log) -> None:
                                          "max_steps": spec.max_steps})  # fmt: skip
     env = mjnav.parallel_env(spec.backend, config=env_cfg, **spec.physics)
     try:
-        agent = make_agent(env, run_dir=seed_dir(out, variant, seed), seed=seed)
+        agent = make_agent(env, run_dir=policy_dir(scenario, out, variant, seed), seed=seed)
         frames = record_rollout(env, path, spec.max_steps, seed=spec.seed, policy=agent)
     finally:
         env.close()

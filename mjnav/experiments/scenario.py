@@ -41,8 +41,9 @@ shipped name, a file beside it, or a path): it starts from that file's tables, i
 keys replace the parent's key by key in ``[scenario]``, ``[env]``, ``[policy]``,
 ``[train]``, ``[video]``, ``[report]`` and ``[analysis]``, and its ``[[variant]]``,
 ``[[eval]]`` and ``[[claim]]`` entries replace the parent's entry of the same name
-whole, or are added after them. It must name itself (``[scenario] name``), so its runs
-never land in the parent's folder::
+whole, or are added after them; nothing inherited can be removed. It must name itself
+(``[scenario] name``), so its runs never land in the parent's folder; an error in an
+inherited key names the child's file and the parent it comes from::
 
     [scenario]
     extends = "paper_fig2_abstraction"
@@ -274,6 +275,11 @@ def parse_override(text: str) -> tuple[str, str, Any]:
             f"override {text!r} is invalid: expected TABLE.KEY=VALUE with TABLE one of "
             "scenario, env, policy, train (e.g. env.size=9)"
         )
+    if (table, name) == ("scenario", "extends"):
+        raise ConfigError(
+            f"override {text!r} is invalid: what a scenario extends is set in its file "
+            "([scenario] extends), not by an override"
+        )
     try:
         value = tomllib.loads(f"v = {raw.strip()}")["v"]
     except tomllib.TOMLDecodeError:
@@ -291,27 +297,33 @@ def load_scenario(
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
     data = _extend(path, data, (path.resolve(),))
+    parents = data.pop("_extends_chain", ())
     for text in overrides:
         table, name, value = parse_override(text)
         data.setdefault(table, {})[name] = value
     unknown = set(data) - set(TABLES)
     if unknown:
         raise ConfigError(f"{path}: unknown table(s) {sorted(unknown)}; expected {list(TABLES)}")
-    scenario = Scenario(
-        header=_section(path, "scenario", Header, data.get("scenario", {}), required=True),
-        env=_table(path, data, "env"),
-        policy=_table(path, data, "policy"),
-        train=_table(path, data, "train"),
-        variants=tuple(_variants(path, data.get("variant", []))),
-        evals=tuple(_section(path, "eval", EvalSpec, e) for e in _list(path, data, "eval")),
-        video=_section(path, "video", VideoSpec, data["video"]) if "video" in data else None,
-        report=_section(path, "report", ReportSpec, data.get("report", {})),
-        path=path,
-        analysis=_section(path, "analysis", AnalysisSpec, data.get("analysis", {})),
-        claims=tuple(_section(path, "claim", ClaimSpec, c) for c in _list(path, data, "claim")),
-    )
-    if validate:
-        validate_scenario(scenario)
+    try:
+        scenario = Scenario(
+            header=_section(path, "scenario", Header, data.get("scenario", {}), required=True),
+            env=_table(path, data, "env"),
+            policy=_table(path, data, "policy"),
+            train=_table(path, data, "train"),
+            variants=tuple(_variants(path, data.get("variant", []))),
+            evals=tuple(_section(path, "eval", EvalSpec, e) for e in _list(path, data, "eval")),
+            video=_section(path, "video", VideoSpec, data["video"]) if "video" in data else None,
+            report=_section(path, "report", ReportSpec, data.get("report", {})),
+            path=path,
+            analysis=_section(path, "analysis", AnalysisSpec, data.get("analysis", {})),
+            claims=tuple(_section(path, "claim", ClaimSpec, c) for c in _list(path, data, "claim")),
+        )
+        if validate:
+            validate_scenario(scenario)
+    except ConfigError as exc:
+        if not parents:
+            raise
+        raise ConfigError(f"{exc} (tables inherited from {', '.join(parents)})") from None
     return scenario
 
 
@@ -336,8 +348,12 @@ def _extend(path: Path, data: dict[str, Any], chain: tuple[Path, ...]) -> dict[s
             f"{path}: [scenario] extends {parent_name!r} but has no name of its own: its runs "
             "would land in the parent's folder"
         )
-    beside_it = path.parent / f"{parent_name}.toml"
-    parent_path = beside_it if beside_it.is_file() else find_scenario(parent_name)
+    named = Path(parent_name)
+    beside_it = path.parent / (named if named.suffix == ".toml" else f"{parent_name}.toml")
+    try:
+        parent_path = beside_it if beside_it.is_file() else find_scenario(parent_name)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: [scenario] extends {parent_name!r}: {exc}") from None
     if parent_path.resolve() in chain:
         cycle = " → ".join(p.name for p in (*chain, parent_path.resolve()))
         raise ConfigError(f"{path}: [scenario] extends makes a cycle: {cycle}")
@@ -365,6 +381,7 @@ def _extend(path: Path, data: dict[str, Any], chain: tuple[Path, ...]) -> dict[s
         else:
             merged[key] = value
     merged["scenario"] = {k: v for k, v in merged["scenario"].items() if k != "extends"}
+    merged["_extends_chain"] = (str(parent_path), *parent.get("_extends_chain", ()))
     return merged
 
 

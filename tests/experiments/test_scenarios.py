@@ -204,7 +204,8 @@ def test_eval_workers_give_the_same_results(tiny_run, tmp_path, capsys):
     assert "--eval-workers must be at least 1, got 0" in capsys.readouterr().err
 
 
-def test_interrupted_training_resumes_from_its_checkpoint(tiny_run, capsys):
+def test_a_finished_run_resumed_trains_nothing_and_loses_nothing(tiny_run, capsys):
+    # (resuming part-way through: learners/training/test_a3c.py)
     path, out = tiny_run
     seed = out / "none" / "seed_3"
     (seed / "train_done.json").unlink()
@@ -388,7 +389,12 @@ policy = { encoder = "flat", abstractor = "none" }
     ("text", "match"),
     [
         ('[scenario]\nextends = "tiny"\n', "no name of its own"),
-        ('[scenario]\nextends = "nowhere"\nname = "x"\n', "unknown scenario 'nowhere'"),
+        ('[scenario]\nextends = "nowhere"\nname = "x"\n', "extends 'nowhere': unknown scenario"),
+        (
+            '[scenario]\nextends = "tiny"\nname = "x"\n[[variant]]\nname = "none"\n'
+            "train = { totl_steps = 5 }\n",
+            r"totl_steps.*\(tables inherited from .*tiny.toml\)",
+        ),
         ('[scenario]\nextends = 3\nname = "x"\n', "extends=3 is invalid"),
         ('[scenario]\nextends = "child"\nname = "x"\n', "cycle: child.toml → child.toml"),
     ],
@@ -403,14 +409,69 @@ def test_a_bad_extends_names_the_problem(tmp_path, text, match):
 def test_recipe_differences_ignore_operational_keys_and_keys_one_side_lacks():
     from mjnav.experiments.runner import recipe_differences
 
-    saved = {"env": {"size": [15, 15]}, "a3c": {"lr": 0.0005, "minutes": None, "old": 1},
-             "backend": "grid"}  # fmt: skip
-    same = {"env": {"size": (15, 15)}, "a3c": {"lr": 0.0005, "minutes": 30.0, "new": 2},
-            "backend": "grid"}  # fmt: skip
+    saved = {"env": {"size": [15, 15]}, "backend": "grid",
+             "a3c": {"lr": 0.0005, "checkpoint_every_s": 300.0, "minutes": None, "old": 1}}  # fmt: skip
+    same = {"env": {"size": (15, 15)}, "backend": "grid",
+            "a3c": {"lr": 0.0005, "checkpoint_every_s": 5.0, "minutes": None, "new": 2}}  # fmt: skip
     assert recipe_differences(saved, same) == []
-    other = {"env": {"size": (9, 9)}, "a3c": {"lr": 0.001}, "backend": "mujoco"}
+    other = {"env": {"size": (9, 9)}, "a3c": {"lr": 0.001, "minutes": 30.0}, "backend": "mujoco"}
     assert sorted(recipe_differences(saved, other)) == [
         "backend: run 'grid', asked 'mujoco'",
         "env.size: run [15, 15], asked [9, 9]",
         "train.lr: run 0.0005, asked 0.001",
+        "train.minutes: run None, asked 30.0",  # it paces a linear schedule: not operational
     ]
+
+
+def test_extends_chains_resolve_paths_beside_the_file_and_replace_entries_by_name(
+    tmp_path, monkeypatch
+):
+    (tmp_path / "tiny.toml").write_text(TINY)
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    (sub / "middle.toml").write_text(
+        '[scenario]\nextends = "../tiny.toml"\nname = "middle"\nseeds = [0, 1]\n'
+        '[[eval]]\nname = "grid"\nepisodes = 7\n'
+        '[report]\ncurves = ["reward"]\n'
+    )
+    (sub / "last.toml").write_text(
+        '[scenario]\nextends = "middle"\nname = "last"\n[video]\nmax_steps = 9\n'
+    )
+    monkeypatch.chdir(tmp_path.parent)  # a relative parent is found beside its child
+    tiny, last = load_scenario(tmp_path / "tiny.toml"), load_scenario(sub / "last.toml")
+    assert last.name == "last" and last.header.seeds == (0, 1)
+    assert [e.name for e in last.evals] == ["grid", "mujoco_oracle"]
+    assert last.evals[0].episodes == 7 and last.evals[0].baselines == ()
+    assert last.report.curves == ("reward",) and last.report.bars == tiny.report.bars
+    assert last.video.max_steps == 9 and last.video.backend == tiny.video.backend
+    with pytest.raises(ConfigError, match="not by an override"):
+        load_scenario(sub / "last.toml", overrides=["scenario.extends='tiny'"])
+
+
+def test_the_8m_figures_change_only_the_budget_of_their_2m_figures():
+    for name in ("paper_fig2_abstraction", "paper_fig4_relations", "paper_fig5_comm"):
+        short, long = load_scenario(name), load_scenario(f"{name}_8m")
+        assert long.train == {**short.train, "total_steps": 8_000_000, "eval_every": 500_000}
+        assert (long.env, long.policy, long.claims) == (short.env, short.policy, short.claims)
+        assert [v.name for v in long.variants] == [v.name for v in short.variants]
+        assert long.evals == short.evals and long.analysis == short.analysis
+    fig4 = load_scenario("paper_fig4_relations_8m")
+    assert fig4.variant("all14").policies == "paper_fig2_abstraction_8m/mlp"
+    fig3 = load_scenario("paper_fig3_generalization_8m")
+    assert fig3.header.train_from == "paper_fig2_abstraction_8m"
+    assert fig3.evals == load_scenario("paper_fig3_generalization").evals
+
+
+def test_a_reused_run_with_other_settings_is_refused(tiny_run, tmp_path, capsys):
+    path, out = tiny_run
+    child = path.parent / "reuse.toml"
+    child.write_text(
+        '[scenario]\nextends = "tiny"\nname = "reuse"\n'
+        '[[variant]]\nname = "none"\npolicies = "out/none"\npolicy = { abstractor = "mlp" }\n'
+    )
+    target = path.parent / "reuse_out"
+    assert main(["run", str(child), "--out", str(target), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "policy.abstractor: run 'none', asked 'mlp'" in err and "out/none" in err
+    assert "point none's policies (or train_from) at a run trained so" in err
+    assert not target.exists() or not any(target.rglob("*.json"))
