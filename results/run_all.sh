@@ -8,6 +8,19 @@ copy() {  # copy a run's report and plots (not checkpoints or videos) into resul
   cp "runs/$1/report.md" "results/$2/report.md"
   cp runs/"$1"/plots/*.png "results/$2/plots/" 2>/dev/null || true
 }
+# The long figures (issue 12) are made over several sittings on machines whose runs/ does
+# not outlive the sitting, so their runs are kept in git too: `keep NAME` copies
+# runs/NAME (configs, curves, checkpoints, evaluations; not tensorboard logs, videos or
+# plots) to results/NAME/runs/, and `restore NAME` copies that back into runs/NAME
+# without overwriting anything there, before `mjnav run` resumes it.
+keep() {
+  mkdir -p "results/$1/runs"
+  tar -C "runs/$1" --exclude=./videos --exclude=./plots --exclude=./report.md \
+    --exclude='*/tb' --exclude='.*.tmp' -cf - . | tar -C "results/$1/runs" -xf -
+}
+restore() {
+  if [ -d "results/$1/runs" ]; then mkdir -p "runs/$1" && cp -rn "results/$1/runs/." "runs/$1/"; fi
+}
 # Issue 9: the quickstart (2.5 minutes of training) with its video, and the learning
 # target on the paper's setting and pipeline (30 minutes of training).
 mjnav run quickstart --quiet && copy quickstart quickstart \
@@ -51,19 +64,25 @@ mjnav run paper_budget --eval-workers 2 --quiet && copy paper_budget paper_budge
 # The same in a smaller world: 9×9, 128-step episodes, none at 1M / 2M / 4M (about 40 min).
 mjnav run paper_budget_9x9 --eval-workers 2 --quiet && copy paper_budget_9x9 paper_budget_9x9
 # Fig. 2 on 8M steps a run, where its best variant's curve has flattened (paper_budget):
-# about 4.5 h of training a seed, made over several sittings. Its seed-0 none and flat
-# runs are paper_budget's none_8m and flat_8m (the same settings, checked by mjnav run).
-mkdir -p runs/paper_fig2_abstraction_8m/none runs/paper_fig2_abstraction_8m/flat
+# about 4.5 h of training a seed, made over several sittings (restore / keep above). Where
+# runs/paper_budget is still here, its seed-0 none_8m and flat_8m runs stand in for Fig. 2's
+# seed-0 none and flat (the same settings, checked by mjnav run); the sitting that made
+# results/paper_budget lost them, so the committed Fig. 2 trains its own.
 for v in none flat; do
-  to="runs/paper_fig2_abstraction_8m/$v/seed_0"
-  [ -e "$to" ] || { cp -r "runs/paper_budget/${v}_8m/seed_0" "$to" && rm -rf "$to/eval"; }
+  from="runs/paper_budget/${v}_8m/seed_0" to="runs/paper_fig2_abstraction_8m/$v/seed_0"
+  if [ -d "$from" ] && [ ! -e "$to" ]; then
+    mkdir -p "$(dirname "$to")" && cp -r "$from" "$to" && rm -rf "$to/eval"
+  fi
 done
-mjnav run paper_fig2_abstraction_8m --eval-workers 2 --quiet \
-  && copy paper_fig2_abstraction_8m paper_fig2_abstraction_8m
-# Figs. 3, 4 and 5 on the same 8M budget (Fig. 3 and Fig. 4's all14 on Fig. 2's 8M
-# policies): about 2 h (Fig. 4) and 5.5 h (Fig. 5) of training a seed.
-mjnav run paper_fig3_generalization_8m --eval-workers 2 --quiet \
-  && copy paper_fig3_generalization_8m paper_fig3_generalization_8m
-mjnav run paper_fig4_relations_8m --eval-workers 2 --quiet \
-  && copy paper_fig4_relations_8m paper_fig4_relations_8m
-mjnav run paper_fig5_comm_8m --eval-workers 2 --quiet && copy paper_fig5_comm_8m paper_fig5_comm_8m
+for name in paper_fig2_abstraction_8m paper_fig3_generalization_8m paper_fig4_relations_8m \
+  paper_fig5_comm_8m; do
+  # Figs. 3, 4 and 5 on the same 8M budget (Fig. 3 and Fig. 4's all14 on Fig. 2's 8M
+  # policies): about 40 min (Fig. 3, evaluation only), 2 h (Fig. 4) and 5.5 h (Fig. 5)
+  # of training a seed. Each sitting keeps what it made, finished or not.
+  restore "$name"
+  status=0
+  mjnav run "$name" --eval-workers 2 --quiet || status=$?
+  keep "$name"
+  [ "$status" -eq 0 ] && copy "$name" "$name"
+  [ "$status" -eq 0 ] || exit "$status"
+done
