@@ -64,16 +64,7 @@ mjnav run paper_budget --eval-workers 2 --quiet && copy paper_budget paper_budge
 # The same in a smaller world: 9×9, 128-step episodes, none at 1M / 2M / 4M (about 40 min).
 mjnav run paper_budget_9x9 --eval-workers 2 --quiet && copy paper_budget_9x9 paper_budget_9x9
 # Fig. 2 on 8M steps a run, where its best variant's curve has flattened (paper_budget):
-# about 4.5 h of training a seed, made over several sittings (restore / keep above). Where
-# runs/paper_budget is still here, its seed-0 none_8m and flat_8m runs stand in for Fig. 2's
-# seed-0 none and flat (the same settings, checked by mjnav run); the sitting that made
-# results/paper_budget lost them, so the committed Fig. 2 trains its own.
-for v in none flat; do
-  from="runs/paper_budget/${v}_8m/seed_0" to="runs/paper_fig2_abstraction_8m/$v/seed_0"
-  if [ -d "$from" ] && [ ! -e "$to" ]; then
-    mkdir -p "$(dirname "$to")" && cp -r "$from" "$to" && rm -rf "$to/eval"
-  fi
-done
+# about 4.5 h of training a seed, made over several sittings (restore / keep above).
 for name in paper_fig2_abstraction_8m paper_fig3_generalization_8m paper_fig4_relations_8m \
   paper_fig5_comm_8m; do
   # Figs. 3, 4 and 5 on the same 8M budget (Fig. 3 and Fig. 4's all14 on Fig. 2's 8M
