@@ -367,6 +367,74 @@ class MLPAbstractor(nn.Module):
                 f"tau={self.tau}, fused={self.fused}")  # fmt: skip
 
 
+class _ObjectBCESum(torch.autograd.Function):
+    """Σ over i ≠ j of ``softplus(x) − t·x`` for node-major logits x (batch, N, R, N)
+    ``[b, i, r, j]`` and a sparse target t: ``weight`` (batch, E) at the flat positions
+    ``index`` (E,) of every graph's (N·R·N) logits (i ≠ j). The backward is one sigmoid
+    written in place of the dense gradient, minus the target at its E positions."""
+
+    @staticmethod
+    def forward(
+        ctx: torch.autograd.function.FunctionCtx, logits: Tensor, index: Tensor, weight: Tensor
+    ) -> Tensor:
+        ctx.save_for_backward(logits, index, weight)
+        batch = logits.shape[0]
+        diagonal = logits.diagonal(dim1=1, dim2=3)  # (batch, R, N): the i = j pairs
+        picked = logits.reshape(batch, -1).index_select(1, index)
+        return F.softplus(logits).sum() - F.softplus(diagonal).sum() - (picked * weight).sum()
+
+    @staticmethod
+    def backward(
+        ctx: torch.autograd.function.FunctionCtx, grad: Tensor
+    ) -> tuple[Tensor, None, None]:
+        logits, index, weight = ctx.saved_tensors  # type: ignore[attr-defined]
+        out = torch.sigmoid(logits).mul_(grad)
+        out.diagonal(dim1=1, dim2=3).zero_()
+        out.view(logits.shape[0], -1).index_add_(1, index, weight * -grad)
+        return out, None, None
+
+
+def object_bce(z: Tensor, decoder: Tensor, adjacency: Tensor, objects: Tensor) -> Tensor:
+    """Mean BCE with logits ``z_iᵀ D_r z_j`` of the objects' graph, over the pairs i ≠ j.
+
+    The target is ``A[r, i, j] · o_i · o_j`` (``RGAEAbstractor.object_adjacency``) for z
+    (batch, N, L), D (R, L, L), adjacency (R, N, N) shared or (batch, R, N, N), and the
+    objects o (batch, N) (1 for a non-floor tile; no gradient flows to the target). The
+    per-pair loss is ``softplus(x) − t·x``: one softplus sum over the logits, and a
+    target term that reads only the adjacency's edges, in a custom autograd function
+    whose backward is one sigmoid. The logits are laid out node-major (batch, N·R, N):
+    one batched matmul by z, no broadcast copy. Values and gradients are those of
+    ``binary_cross_entropy_with_logits`` on the dense form (tests/learners/networks);
+    the dense form was 45% of an RGAE training step.
+    """
+    batch, n, latent = z.shape
+    relations = decoder.shape[0]
+    if adjacency.shape[-3:] != (relations, n, n) or adjacency.dim() not in (3, 4):
+        raise ValueError(
+            f"expected adjacency ({relations}, {n}, {n}) or (batch, {relations}, {n}, {n}), "
+            f"got {tuple(adjacency.shape)}"
+        )
+    projected = z.reshape(batch * n, latent) @ decoder.transpose(0, 1).reshape(latent, -1)
+    logits = projected.view(batch, n * relations, latent) @ z.transpose(1, 2)
+    with torch.no_grad():
+        objects = objects.detach()
+        if adjacency.dim() == 3:  # one graph for the batch
+            r, i, j = adjacency.nonzero(as_tuple=True)
+            off = i != j
+            r, i, j = r[off], i[off], j[off]
+            index = (i * relations + r) * n + j
+            weight = adjacency[r, i, j] * objects.index_select(1, i) * objects.index_select(1, j)
+        else:  # per graph: every graph's edges, padded with zero weights to one length
+            dense = adjacency.movedim(1, 2).reshape(batch, -1)  # [b, (i·R + r)·N + j]
+            i = torch.arange(n, device=z.device)
+            pairs = objects.unsqueeze(-1) * objects.unsqueeze(-2) * (i[:, None] != i)
+            dense = dense.view(batch, n, relations, n) * pairs.unsqueeze(2)
+            index = (dense != 0).any(0).flatten().nonzero().squeeze(1)
+            weight = dense.reshape(batch, -1).index_select(1, index)
+    total = _ObjectBCESum.apply(logits.view(batch, n, relations, n), index, weight)
+    return total / (batch * relations * n * (n - 1))
+
+
 class RGAEAbstractor(nn.Module):
     """Relational graph autoencoder (see the module docstring).
 
@@ -415,18 +483,16 @@ class RGAEAbstractor(nn.Module):
         return adjacency * pairs.unsqueeze(1)
 
     def reconstruction_loss(self, z: Tensor, adjacency: Tensor, features: Tensor) -> Tensor:
-        """BCE of the objects' relational graph (off-diagonal) plus CE of the node classes."""
-        adjacency_logits, class_logits = self.decode(z)
-        target = self.object_adjacency(adjacency, features).expand_as(adjacency_logits)
-        # The mean over off-diagonal pairs, as a 0/1 weight on every pair rescaled by
-        # N/(N-1): the same value as indexing the off-diagonal entries out, at half the
-        # time (no gather and scatter of the batch × R × N × N logits).
-        n = z.shape[1]
-        off_diagonal = 1.0 - torch.eye(n, dtype=z.dtype, device=z.device)
-        per_pair = F.binary_cross_entropy_with_logits(adjacency_logits, target, weight=off_diagonal)
-        bce = per_pair * (n / (n - 1))
+        """BCE of the objects' relational graph (off-diagonal) plus CE of the node classes.
+
+        The BCE is ``object_bce``'s: the value of ``binary_cross_entropy_with_logits`` on
+        ``decode``'s logits and ``object_adjacency``'s target, averaged over the
+        off-diagonal pairs, without forming the dense target (it was 45% of an RGAE
+        training step).
+        """
+        bce = object_bce(z, self.relation_decoder, adjacency, 1.0 - features[..., 0])
         classes = features[..., : self.num_classes].argmax(-1)
-        ce = F.cross_entropy(class_logits.flatten(0, 1), classes.flatten())
+        ce = F.cross_entropy(self.class_decoder(z).flatten(0, 1), classes.flatten())
         return bce + ce
 
     def forward(

@@ -16,6 +16,7 @@ from learners.networks.abstractors import (
     edge_index,
     frobenius_loss,
     make_abstractor,
+    object_bce,
 )
 from learners.networks.policy import set_greedy
 from learners.networks.rgcn import RGCN
@@ -158,6 +159,41 @@ def test_rgae_skips_its_reconstruction_without_gradients(graph):
         acting = rgae(h, adjacency, features)
     assert torch.equal(acting.nodes, trained.nodes.detach())  # the same latents for the policy
     assert torch.isnan(acting.loss)  # not computed: never a silent 0
+
+
+def _dense_object_bce(rgae: RGAEAbstractor, z, adjacency, features):
+    """The RGAE's BCE as written from its definition: the dense target and logits, BCE
+    with logits averaged over the off-diagonal pairs."""
+    logits, _ = rgae.decode(z)
+    target = rgae.object_adjacency(adjacency, features).expand_as(logits)
+    off = ~torch.eye(z.shape[1], dtype=torch.bool)
+    per_pair = torch.nn.functional.binary_cross_entropy_with_logits(
+        logits, target, reduction="none"
+    )
+    return per_pair[..., off].mean()
+
+
+@pytest.mark.parametrize("per_graph", [False, True])
+def test_rgae_bce_matches_the_dense_definition_in_value_and_gradient(graph, per_graph):
+    h, adjacency, features = graph
+    torch.manual_seed(1)
+    rgae = RGAEAbstractor(8, 14, latent=6)
+    z = torch.randn(3, VIEW * VIEW, 6, dtype=torch.float64, requires_grad=True)
+    decoder = rgae.relation_decoder.detach().double().requires_grad_()
+    rgae = rgae.double()
+    rgae.relation_decoder = torch.nn.Parameter(decoder)
+    adjacency, features = adjacency.double(), features.double()
+    if per_graph:  # a soft per-graph mask on the view graph
+        adjacency = adjacency * torch.rand(3, *adjacency.shape, dtype=torch.float64)
+    expected = _dense_object_bce(rgae, z, adjacency, features)
+    grads = torch.autograd.grad(expected, (z, rgae.relation_decoder))
+    fast = object_bce(z, rgae.relation_decoder, adjacency, 1.0 - features[..., 0])
+    fast_grads = torch.autograd.grad(fast, (z, rgae.relation_decoder))
+    torch.testing.assert_close(fast, expected)
+    for got, want in zip(fast_grads, grads, strict=True):
+        torch.testing.assert_close(got, want)
+    with pytest.raises(ValueError, match=r"expected adjacency \(14, 25, 25\)"):
+        object_bce(z, rgae.relation_decoder, adjacency[..., :24], features[..., 0])
 
 
 def test_rgae_target_is_the_objects_graph_and_varies_with_the_view(graph):
