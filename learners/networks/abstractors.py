@@ -409,11 +409,13 @@ def object_bce(z: Tensor, decoder: Tensor, adjacency: Tensor, objects: Tensor) -
     """
     batch, n, latent = z.shape
     relations = decoder.shape[0]
-    if adjacency.shape[-3:] != (relations, n, n) or adjacency.dim() not in (3, 4):
+    if tuple(adjacency.shape) not in ((relations, n, n), (batch, relations, n, n)):
         raise ValueError(
-            f"expected adjacency ({relations}, {n}, {n}) or (batch, {relations}, {n}, {n}), "
-            f"got {tuple(adjacency.shape)}"
+            f"expected adjacency ({relations}, {n}, {n}) or ({batch}, {relations}, {n}, {n}) "
+            f"for latents {tuple(z.shape)}, got {tuple(adjacency.shape)}"
         )
+    if objects.shape != (batch, n):
+        raise ValueError(f"expected objects ({batch}, {n}), got {tuple(objects.shape)}")
     projected = z.reshape(batch * n, latent) @ decoder.transpose(0, 1).reshape(latent, -1)
     logits = projected.view(batch, n * relations, latent) @ z.transpose(1, 2)
     with torch.no_grad():

@@ -192,8 +192,12 @@ def test_rgae_bce_matches_the_dense_definition_in_value_and_gradient(graph, per_
     torch.testing.assert_close(fast, expected)
     for got, want in zip(fast_grads, grads, strict=True):
         torch.testing.assert_close(got, want)
-    with pytest.raises(ValueError, match=r"expected adjacency \(14, 25, 25\)"):
+    with pytest.raises(ValueError, match=r"expected adjacency \(14, 25, 25\) or \(3, 14"):
         object_bce(z, rgae.relation_decoder, adjacency[..., :24], features[..., 0])
+    with pytest.raises(ValueError, match=r"got \(2, 14, 25, 25\)"):  # another batch size
+        object_bce(z, rgae.relation_decoder, adjacency.expand(3, 14, 25, 25)[:2], features[..., 0])
+    with pytest.raises(ValueError, match=r"expected objects \(3, 25\), got \(3, 24\)"):
+        object_bce(z, rgae.relation_decoder, adjacency, features[:, :24, 0])
 
 
 def test_rgae_target_is_the_objects_graph_and_varies_with_the_view(graph):
