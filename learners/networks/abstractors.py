@@ -405,7 +405,7 @@ def object_bce(z: Tensor, decoder: Tensor, adjacency: Tensor, objects: Tensor) -
     whose backward is one sigmoid. The logits are laid out node-major (batch, N·R, N):
     one batched matmul by z, no broadcast copy. Values and gradients are those of
     ``binary_cross_entropy_with_logits`` on the dense form (tests/learners/networks);
-    the dense form was 45% of an RGAE training step.
+    the dense form was about 40% of an RGAE rollout.
     """
     batch, n, latent = z.shape
     relations = decoder.shape[0]
@@ -489,7 +489,7 @@ class RGAEAbstractor(nn.Module):
 
         The BCE is ``object_bce``'s: the value of ``binary_cross_entropy_with_logits`` on
         ``decode``'s logits and ``object_adjacency``'s target, averaged over the
-        off-diagonal pairs, without forming the dense target (it was 45% of an RGAE
+        off-diagonal pairs, without forming the dense target (it was about 40% of an RGAE
         training step).
         """
         bce = object_bce(z, self.relation_decoder, adjacency, 1.0 - features[..., 0])
