@@ -418,8 +418,7 @@ def object_bce(z: Tensor, decoder: Tensor, adjacency: Tensor, objects: Tensor) -
         raise ValueError(f"expected objects ({batch}, {n}), got {tuple(objects.shape)}")
     projected = z.reshape(batch * n, latent) @ decoder.transpose(0, 1).reshape(latent, -1)
     logits = projected.view(batch, n * relations, latent) @ z.transpose(1, 2)
-    with torch.no_grad():
-        objects = objects.detach()
+    with torch.no_grad():  # the target: no gradient reaches the objects
         if adjacency.dim() == 3:  # one graph for the batch
             r, i, j = adjacency.nonzero(as_tuple=True)
             off = i != j
