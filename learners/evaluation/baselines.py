@@ -3,9 +3,12 @@
 - ``random``: uniform moves.
 - ``greedy``: memoryless; walks to the goal through the visible free tiles when the
   goal is in view, otherwise moves at random.
-- ``frontier``: the same 7×7 view plus a memory of every cell it has seen (placed
-  with its own odometry, ``info["cell"]``); heads for the goal once seen, otherwise
-  to the nearest unexplored cell.
+- ``frontier``: the same view plus a memory of every cell it has seen (placed with
+  its own odometry, ``info["cell"]``); heads for the goal once seen, otherwise into
+  the nearest unseen cell through the free cells it knows. A move into an unseen cell
+  that left it in place marks that cell blocked (a bump is all a robot with a 1×1 view
+  learns of a wall, or of a robot there); with a view of 3 or more the cells around
+  it are always seen, so this never happens.
 - ``oracle``: BFS on the full map (the upper bound; it reads the true layout).
 
 All of them send all-zero messages and draw from an explicit generator. Two robots
@@ -90,17 +93,38 @@ class FrontierPolicy(BaselinePolicy):
     def reset(self, layout: Layout, infos: dict[str, dict[str, Any]]) -> None:
         # Only the size of the memory comes from the layout; its contents come from the view.
         self.memory = [np.full(layout.shape, UNKNOWN, dtype=np.int8) for _ in self.agents]
+        self.tried: list[tuple[Cell, Cell] | None] = [None] * len(self.agents)
+
+    def act(
+        self, observations: dict[str, dict[str, np.ndarray]], infos: dict[str, dict[str, Any]]
+    ) -> dict[str, dict[str, Any]]:
+        actions = super().act(observations, infos)
+        for i, agent in enumerate(self.agents):  # the move taken, backoff included
+            (r, c), (dr, dc) = infos[agent]["cell"], MOVES[actions[agent]["move"]]
+            self.tried[i] = ((r, c), (r + dr, c + dc))
+        return actions
 
     def choose(self, i: int, obs: dict[str, np.ndarray], info: dict[str, Any]) -> int:
         memory = self.memory[i]
-        cell = info["cell"]
+        cell = tuple(info["cell"])
         self._remember(memory, obs["tiles"], cell)
+        tried = self.tried[i]
+        if (
+            tried is not None
+            and tried[0] == cell  # the last move left it in place
+            and _inside(memory, tried[1])
+            and memory[tried[1]] == UNKNOWN  # into a cell it could not see
+        ):
+            memory[tried[1]] = Tile.WALL
         passable = (memory == Tile.FLOOR) | (memory == Tile.GOAL)
         passable[cell] = True
         if (memory == Tile.GOAL).any():
             target = lambda c: memory[c] == Tile.GOAL  # noqa: E731
         else:
-            target = lambda c: _borders_unknown(memory, c)  # noqa: E731
+            # Unseen cells are targets, entered from a known free cell: first_move
+            # returns at the first target it reaches, so no path runs through one.
+            passable |= memory == UNKNOWN
+            target = lambda c: memory[c] == UNKNOWN  # noqa: E731
         move = first_move(passable, cell, target, self.rng)
         return int(self.rng.integers(4)) if move is None else move
 
@@ -141,13 +165,8 @@ class OraclePolicy(BaselinePolicy):
         return int(options[int(self.rng.integers(len(options)))])
 
 
-def _borders_unknown(memory: np.ndarray, cell: Cell) -> bool:
-    h, w = memory.shape
-    r, c = cell
-    return any(
-        0 <= r + dr < h and 0 <= c + dc < w and memory[r + dr, c + dc] == UNKNOWN
-        for dr, dc in MOVES
-    )
+def _inside(grid: np.ndarray, cell: Cell) -> bool:
+    return 0 <= cell[0] < grid.shape[0] and 0 <= cell[1] < grid.shape[1]
 
 
 def first_move(

@@ -48,6 +48,15 @@ def test_baselines_rank_as_expected():
     assert oracle["reward"].mean == pytest.approx(2.0)  # goal + team reward per agent
 
 
+def test_frontier_explores_blind():
+    # With a 1×1 view a robot sees only its own cell: it must step into unseen cells
+    # and learn walls by bumping into them (before, it paced between two known cells).
+    config = dict(size=9, density=0.15, view=1, max_steps=200)
+    frontier, rand = (metrics(p, episodes=20, **config) for p in ("frontier", "random"))
+    assert frontier["team_success"].mean >= 0.9
+    assert frontier["team_success"].mean > rand["team_success"].mean
+
+
 def test_evaluation_is_seeded():
     a = metrics("random", episodes=10, max_steps=100)
     b = metrics("random", episodes=10, max_steps=100)
