@@ -58,18 +58,24 @@ mjnav run paper_fig4_relations --eval-workers 2 --quiet && copy paper_fig4_relat
 # Fig. 4's remote4 without abstraction (1 seed, about 15 min): relations or abstractor?
 mjnav run paper_fig4_diagnosis --eval-workers 2 --quiet && copy paper_fig4_diagnosis paper_fig4_diagnosis
 mjnav run paper_fig5_comm --eval-workers 2 --quiet && copy paper_fig5_comm paper_fig5_comm
+# A positive control for the channel (about 25 min): a task where a robot on the goal
+# could name its cell to its partner; does the pipeline learn to signal?
+mjnav run comm_control --eval-workers 2 --quiet && copy comm_control comm_control
 # How far 2M is from the plateau: Fig. 2's none at 4M and 8M steps, flat at 4M / 8M / 16M,
 # mlp at 4M (seed 0; training 1,244 + 2,413 s for none, 324 + 491 + 945 s for flat).
 mjnav run paper_budget --eval-workers 2 --quiet && copy paper_budget paper_budget
 # The same in a smaller world: 9×9, 128-step episodes, none at 1M / 2M / 4M (about 40 min).
 mjnav run paper_budget_9x9 --eval-workers 2 --quiet && copy paper_budget_9x9 paper_budget_9x9
 # Fig. 2 on 8M steps a run, where its best variant's curve has flattened (paper_budget):
-# about 4.5 h of training a seed, made over several sittings (restore / keep above).
+# 8.2 h of training for seed 0 (mlp 8,270 s, none 6,599, rgae 12,958, flat 1,535; mlp seed 1
+# 11,646 s on a slower machine), made over several sittings (restore / keep above).
 for name in paper_fig2_abstraction_8m paper_fig3_generalization_8m paper_fig4_relations_8m \
   paper_fig5_comm_8m; do
   # Figs. 3, 4 and 5 on the same 8M budget (Fig. 3 and Fig. 4's all14 on Fig. 2's 8M
-  # policies): about 40 min (Fig. 3, evaluation only), 2 h (Fig. 4) and 5.5 h (Fig. 5)
-  # of training a seed. Each sitting keeps what it made, finished or not.
+  # policies): about 40 min (Fig. 3, evaluation only); Fig. 4's two and Fig. 5's four
+  # MLP runs a seed take what Fig. 2's mlp took (2.3-3.2 h each at 700-970 decision
+  # steps/s): 5-6.5 h (Fig. 4) and 9-13 h (Fig. 5) of training a seed. Each sitting
+  # keeps what it made, finished or not.
   restore "$name"
   status=0
   mjnav run "$name" --eval-workers 2 --quiet || status=$?
