@@ -61,6 +61,10 @@ mjnav run paper_fig5_comm --eval-workers 2 --quiet && copy paper_fig5_comm paper
 # A positive control for the channel (about 25 min): a task where a robot on the goal
 # could name its cell to its partner; does the pipeline learn to signal?
 mjnav run comm_control --eval-workers 2 --quiet && copy comm_control comm_control
+# The same without the message entropy bonus (seed 0, about 13 min).
+mjnav run comm_control --seeds 1 --set train.message_entropy_coef=0.0 \
+  --set 'scenario.description="comm_control with no message entropy bonus (message_entropy_coef 0, against 0.01): seed 0."' \
+  --eval-workers 2 --quiet --out runs/comm_control_msgent0 && copy comm_control_msgent0 comm_control_msgent0
 # How far 2M is from the plateau: Fig. 2's none at 4M and 8M steps, flat at 4M / 8M / 16M,
 # mlp at 4M (seed 0; training 1,244 + 2,413 s for none, 324 + 491 + 945 s for flat).
 mjnav run paper_budget --eval-workers 2 --quiet && copy paper_budget paper_budget
