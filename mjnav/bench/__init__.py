@@ -12,4 +12,5 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
     "rgcn": ("rgcn", "dense R-GCN against PyG's RGCNConv"),
     "baselines": ("baselines", "1,000-episode calibration of the baseline policies"),
     "train": ("train", "agent-steps/s of the whole training loop beside env-only and forward-only"),
+    "signal": ("signal", "whether the message learner learns a one-step signalling game"),
 }

@@ -32,3 +32,31 @@ def test_a_bad_benchmark_option_is_one_line_not_a_traceback(capsys):
     with pytest.raises(SystemExit):
         main(["bench", "lidar"])
     assert "invalid choice: 'lidar'" in capsys.readouterr().err
+
+
+def test_signalling_game_shows_the_goal_to_the_sender_only_on_the_target_side():
+    import numpy as np
+
+    from mjnav.bench.signal import views
+    from mjnav.world.maze import MOVES
+    from mjnav.world.tiles import Tile
+
+    targets = np.arange(len(MOVES))
+    sender, receiver = views(targets)
+    for side, (dr, dc) in enumerate(MOVES):
+        goal = np.argwhere(sender[side] == Tile.GOAL)
+        assert goal.tolist() == [[1 + dr, 1 + dc]]
+        assert sender[side, 1, 1] == Tile.SELF
+    assert not (receiver == Tile.GOAL).any() and (receiver[:, 1, 1] == Tile.SELF).all()
+
+
+def test_signal_benchmark_runs_every_gradient_path_and_rejects_bad_bits(capsys):
+    assert main(["bench", "signal", "--seeds", "1", "--updates", "4", "--batch", "8"]) == 0
+    out = capsys.readouterr().out
+    for gradient in ("both", "straight-through", "policy-gradient"):
+        assert f"| {gradient} | 0 |" in out and f"| {gradient} | solved | 0 of 1 |" in out
+    with pytest.raises(SystemExit) as info:
+        main(["bench", "signal", "--bits", "1"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert "bits=1" in err and "Traceback" not in err

@@ -1,0 +1,220 @@
+"""A one-step signalling game on the training's message machinery: can it learn to talk?
+
+Figs. 2, 4 and 5 and the ``comm_control`` scenario find policies that leave their
+channel unused. This benchmark asks the question without a maze: a sender sees the
+goal in one of the four cells next to it (a 3×3 view), a receiver sees an empty view,
+and the receiver must take the move toward the side where the sender saw the goal.
+The team is paid 1 when it does. Without the channel the best the receiver can do is
+1/4; with ``--bits`` ≥ 2 a code that names the side reaches 1.
+
+Both agents are the training's ``AgentPolicy`` (``--encoder``, shared parameters with
+an agent id unless ``--independent``), the sender's straight-through bits reach the
+receiver through ``relay``, and the loss is built from the training's kernels
+(``actor_critic_loss``, the running advantage scale): the receiver's move
+actor-critic and the sender's message actor-critic on the team reward, with the
+training's coefficients. ``--gradient`` picks which path trains the sender:
+
+- ``both`` (as in training): the message's own policy gradient and the receiver's
+  loss through the straight-through bits;
+- ``straight-through``: only the receiver's loss (the message critic still learns);
+- ``policy-gradient``: only the message's own policy gradient (the bits are detached).
+
+Each seed trains for ``--updates`` updates of ``--batch`` games; the table gives the
+team success of the training batches (sampled symbols and moves, as trained) at a few
+points, and of 4,096 fresh games with the most likely symbols and moves at the end.
+A seed counts as solved at a final greedy success of 0.95 or more.
+
+    mjnav bench signal [--gradient both] [--bits 6] [--seeds 5] [--updates 3000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from learners.networks.observations import N_MOVES, observation_tensors
+from learners.networks.policy import (
+    AgentPolicy,
+    PolicyConfig,
+    make_policies,
+    relay,
+    sample_moves,
+    set_greedy,
+)
+from learners.training.returns import RunningScale, actor_critic_loss
+from mjnav.world.maze import MOVES
+from mjnav.world.tiles import Tile
+
+GRADIENTS = ("both", "straight-through", "policy-gradient")
+VIEW = 3
+
+
+@dataclass(frozen=True)
+class GameConfig:
+    """One learner on the signalling game."""
+
+    bits: int = 6
+    gradient: str = "both"
+    encoder: str = "flat"
+    share_parameters: bool = True
+    updates: int = 3000
+    batch: int = 256
+    lr: float = 5e-4
+    move_entropy: float = 0.01
+    message_entropy: float = 0.01
+    value_coef: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.gradient not in GRADIENTS:
+            raise ValueError(f"gradient={self.gradient!r}: expected one of {GRADIENTS}")
+        if not 2 <= self.bits <= 12:
+            raise ValueError(f"bits={self.bits!r}: expected 2..12 (four sides need 2 bits)")
+        for name in ("updates", "batch"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}={getattr(self, name)!r}: expected a positive integer")
+
+
+def views(targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """int8 (B, 3, 3) views of the sender (the goal on side ``targets``) and the receiver."""
+    receiver = np.full((len(targets), VIEW, VIEW), Tile.FLOOR, dtype=np.int8)
+    receiver[:, 1, 1] = Tile.SELF
+    sender = receiver.copy()
+    for side, (dr, dc) in enumerate(MOVES):
+        sender[targets == side, 1 + dr, 1 + dc] = Tile.GOAL
+    return sender, receiver
+
+
+def play(
+    policies: torch.nn.ModuleList, config: GameConfig, targets: np.ndarray,
+    generator: torch.Generator, greedy: bool = False,
+) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:  # fmt: skip
+    """One batch of games: the team reward (B,) and the terms of the loss."""
+    sender_view, receiver_view = views(targets)
+    n = len(targets)
+    silence = np.zeros((n, 1, config.bits), np.uint8)  # the sender hears nothing
+    agent = torch.eye(2)
+
+    def batch(tiles: np.ndarray, received: np.ndarray, who: int):
+        obs = observation_tensors({"tiles": tiles, "messages": received}, (VIEW, VIEW))
+        if not config.share_parameters:
+            return obs
+        return dataclasses.replace(obs, agent=agent[who].expand(n, 2))
+
+    sender: AgentPolicy = policies[0]
+    said = sender(batch(sender_view, silence, 0), generator=generator)
+    bits = said.message_bits
+    if config.gradient == "policy-gradient":
+        bits = bits.detach()
+    heard = bits.detach()[:, None].round()
+    relayed = relay([bits, torch.zeros_like(bits)], torch.stack([torch.zeros_like(heard), heard]))[
+        1
+    ]
+    receiver_obs = batch(receiver_view, heard.numpy().astype(np.uint8), 1)
+    moved = policies[1](receiver_obs, messages=relayed, generator=generator)
+    moves = moved.move_logits.argmax(-1) if greedy else sample_moves(moved.move_logits, generator)
+    reward = (moves == torch.from_numpy(targets)).float()
+    return reward, {"moves": moves, "said": said, "moved": moved}  # type: ignore[dict-item]
+
+
+def train_seed(config: GameConfig, seed: int, marks: tuple[int, ...]) -> dict[str, float]:
+    """Train one learner from ``seed``; team success at ``marks`` and greedy at the end."""
+    rng = np.random.default_rng(seed)
+    generator = torch.Generator().manual_seed(seed)
+    policy_config = PolicyConfig(
+        view=VIEW, encoder="flat" if config.encoder == "flat" else "rgcn",
+        abstractor="none", encoder_layers=2, hidden=16, comm_bits=config.bits,
+        share_parameters=config.share_parameters,
+    )  # fmt: skip
+    with torch.random.fork_rng():  # the initialisation draws from torch's global RNG
+        torch.manual_seed(seed)
+        policies = make_policies(policy_config)
+    optimizer = torch.optim.Adam(policies.parameters(), lr=config.lr)
+    scales = RunningScale(), RunningScale()
+    out: dict[str, float] = {}
+    recent: list[float] = []
+    for update in range(1, config.updates + 1):
+        targets = rng.integers(0, N_MOVES, config.batch)
+        reward, parts = play(policies, config, targets, generator)
+        said, moved = parts["said"], parts["moved"]
+        team = reward[None]  # (T=1, B): one step, terminal, so the return is the reward
+        move_adv = scales[0]((team - moved.move_value[None]).detach())
+        move = actor_critic_loss(moved.move_logits[None], parts["moves"][None],
+                                 moved.move_value[None], team, move_adv)  # fmt: skip
+        loss = move.total(config.value_coef, config.move_entropy)
+        message_adv = scales[1]((team - said.message_value[None]).detach())
+        message = actor_critic_loss(said.message_logits[None], said.message_symbol[None],
+                                    said.message_value[None], team, message_adv)  # fmt: skip
+        if config.gradient == "straight-through":
+            loss = loss + config.value_coef * message.value
+        else:
+            loss = loss + message.total(config.value_coef, config.message_entropy)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        recent = (recent + [float(reward.mean())])[-100:]
+        if update in marks:
+            out[f"success@{update}"] = float(np.mean(recent))
+    policies.eval()
+    set_greedy(policies, True)
+    with torch.no_grad():
+        reward, _ = play(policies, config, rng.integers(0, N_MOVES, 4096), generator, greedy=True)
+    out["greedy"] = float(reward.mean())
+    return out
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="mjnav bench signal", description=__doc__.splitlines()[0])
+    parser.add_argument("--gradient", choices=GRADIENTS + ("all",), default="all",
+                        help="which path trains the sender; 'all' runs the three in turn")  # fmt: skip
+    parser.add_argument("--bits", type=int, default=6)
+    parser.add_argument("--encoder", choices=("flat", "rgcn"), default="flat")
+    parser.add_argument("--independent", action="store_true",
+                        help="one network per agent instead of one shared with an agent id")  # fmt: skip
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--updates", type=int, default=3000)
+    parser.add_argument("--batch", type=int, default=256)
+    parser.add_argument("--lr", type=float, default=5e-4)
+    parser.add_argument("--move-entropy", type=float, default=0.01)
+    parser.add_argument("--message-entropy", type=float, default=0.01)
+    args = parser.parse_args(argv)
+    if args.seeds < 1:
+        parser.error(f"--seeds {args.seeds}: expected a positive integer")
+    torch.set_num_threads(1)
+    gradients = GRADIENTS if args.gradient == "all" else (args.gradient,)
+    marks = tuple(sorted({max(1, args.updates * k // 4) for k in (1, 2, 3, 4)}))
+    print(f"signalling game: {args.bits} bits, {args.encoder} encoder, "
+          f"{'independent' if args.independent else 'shared'} networks, {args.updates} updates "
+          f"of {args.batch} games, lr {args.lr}, entropy move {args.move_entropy} / message "
+          f"{args.message_entropy}; without the channel 0.25")  # fmt: skip
+    header = " | ".join(f"success @{m}" for m in marks)
+    print(f"| gradient | seed | {header} | greedy | s |")
+    print("|---|---|" + "---|" * len(marks) + "---|---|")
+    for gradient in gradients:
+        try:
+            config = GameConfig(
+                bits=args.bits, gradient=gradient, encoder=args.encoder,
+                share_parameters=not args.independent, updates=args.updates, batch=args.batch,
+                lr=args.lr, move_entropy=args.move_entropy, message_entropy=args.message_entropy,
+            )  # fmt: skip
+        except ValueError as error:
+            parser.error(str(error))
+        finals = []
+        for seed in range(args.seeds):
+            start = time.perf_counter()
+            row = train_seed(config, seed, marks)
+            finals.append(row["greedy"])
+            cells = " | ".join(f"{row[f'success@{m}']:.3f}" for m in marks)
+            print(f"| {gradient} | {seed} | {cells} | {row['greedy']:.3f} | "
+                  f"{time.perf_counter() - start:.0f} |", flush=True)  # fmt: skip
+        solved = sum(f >= 0.95 for f in finals)
+        print(f"| {gradient} | solved | {solved} of {args.seeds} | mean greedy "
+              f"{np.mean(finals):.3f} |" + " |" * (len(marks) - 1), flush=True)  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
