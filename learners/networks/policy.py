@@ -5,7 +5,8 @@ Each agent owns one ``AgentPolicy`` (independent parameters, as in the paper)::
     ObservationBatch ─► perception: GraphEncoder (R-GCN → abstractor → R-GCN → readout,
                         see ``learners.networks.abstractors``) or FlatEncoder (MLP on the tiles)
                      ─► inputs = readout ⊕ received bits ⊕ position ⊕ arrived flag
-                                 (⊕ agent id ⊕ previous move, when configured)
+                                 (⊕ agent id ⊕ previous move, when configured;
+                                  normalised per feature with ``input_norm``)
                      ├► physical network:      torso ─► GRU ─► 4 move logits, V
                      └► communication network: torso ─► GRU ─► 2^bits symbol logits, V
 
@@ -48,6 +49,7 @@ from torch import Tensor, nn
 
 from learners.networks.abstractors import ABSTRACTORS, make_abstractor
 from learners.networks.gumbel import bit_table, gumbel_softmax_st, straight_through, symbols_to_bits
+from learners.networks.normalization import RunningNorm
 from learners.networks.observations import N_MOVES, ObservationBatch
 from learners.networks.rgcn import RGCN
 from mjnav.world.graph import resolve_relations, view_adjacency
@@ -120,6 +122,11 @@ class PolicyConfig:
     encoder's held-out team success at 1.5M steps went from 0.37 to 0.74 (timeouts
     0.63 → 0.26; issue 9). Not in the paper, whose inputs are the view graph and the
     messages."""
+    input_norm: bool = False
+    """Normalise the torso input (readout ⊕ received bits ⊕ flags) per feature with running
+    statistics (``learners.networks.normalization.RunningNorm``). In the one-step
+    signalling game (``mjnav bench signal``) the pipeline without it stayed at chance
+    and with it learned the code; see that module for why. Not in the paper."""
     share_parameters: bool = False
     """One network for every agent, told apart by a one-hot agent id among its inputs
     (execution stays decentralised: each agent still acts on its own observation and
@@ -293,6 +300,7 @@ class AgentPolicy(nn.Module):
             inputs += config.n_agents
         if config.observe_last_move:
             inputs += N_MOVES
+        self.input_norm = RunningNorm(inputs) if config.input_norm else None
         symbols = 2**config.comm_bits
         if config.networks == 2:
             self.trunks = nn.ModuleList([Trunk(inputs, config, [N_MOVES]),
@@ -360,6 +368,8 @@ class AgentPolicy(nn.Module):
         """
         readout, abstraction_loss = self.perception(obs.features, generator)
         x = self._inputs(obs, messages, readout)
+        if self.input_norm is not None:
+            x = self.input_norm(x)
         states = [None] * len(self.trunks) if hidden is None else hidden.chunk(len(self.trunks), -1)
         heads, new_states = [], []
         for trunk, state in zip(self.trunks, states, strict=True):

@@ -27,6 +27,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from learners.networks.normalization import frozen_statistics
 from learners.networks.policy import PolicyOutput
 from learners.networks.team import TeamCarry
 from learners.training.config import TrainSpec, abstraction_weight, entropy_weight
@@ -170,15 +171,16 @@ def ppo_rollout(
     info: dict[str, float] = {}
     for _ in range(cfg.epochs):
         for copies in np.array_split(rng.permutation(env.num_envs), cfg.minibatches):
-            loss, info = minibatch_loss(
-                local,
-                rollout,
-                np.sort(copies),
-                targets,
-                spec,
-                abstraction_weight(cfg, state.global_step),
-                entropy_weight(cfg, state.progress),
-            )
+            with frozen_statistics(local):  # replays use the statistics at the rollout's end
+                loss, info = minibatch_loss(
+                    local,
+                    rollout,
+                    np.sort(copies),
+                    targets,
+                    spec,
+                    abstraction_weight(cfg, state.global_step),
+                    entropy_weight(cfg, state.progress),
+                )
             local.zero_grad(set_to_none=True)
             loss.backward()
             info["grad_norm"] = step()

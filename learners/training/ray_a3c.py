@@ -36,6 +36,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from learners.networks.normalization import load_statistics, statistics
 from learners.training.config import TrainSpec, learning_rate, training_progress
 from learners.training.shared_adam import learner_adam
 from learners.training.supervisor import (
@@ -146,6 +147,7 @@ class RolloutWorker:
         losses["grad_norm"] = float(nn.utils.clip_grad_norm_(params, self.spec.a3c.max_grad_norm))
         result = {
             "grads": [None if p.grad is None else p.grad.numpy() for p in params],
+            "statistics": {k: v.numpy() for k, v in statistics(self.local).items()},
             "steps": self.spec.a3c.t_max * self.env.num_envs,
             "episodes": rollout.episodes,
             "losses": losses,
@@ -392,6 +394,7 @@ def learn(
             continue
         rank, result = got
         learner.apply(result["grads"])
+        load_statistics(learner.state.models, result["statistics"])  # running input norms
 
         def counted(rank: int = rank) -> None:
             if budget_left():

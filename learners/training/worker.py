@@ -39,6 +39,7 @@ import torch
 from torch import Tensor, nn
 
 from learners.evaluation.metrics import batch_episode_metrics
+from learners.networks.normalization import load_statistics, statistics
 from learners.networks.policy import PolicyOutput, make_policies
 from learners.networks.team import TeamCarry, choose_moves, sent_bits, team_step
 from learners.training.config import TrainSpec, abstraction_weight, entropy_weight, learning_rate
@@ -337,6 +338,7 @@ def run_worker(
 
     def step() -> float:  # apply local's gradients, then act with the shared weights
         norm = apply_gradients(local, optimizer, spec.a3c.max_grad_norm)
+        load_statistics(shared, statistics(local))  # the running input norms, if any
         local.load_state_dict(shared.state_dict())
         return norm
 

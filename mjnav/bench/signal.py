@@ -8,7 +8,7 @@ The team is paid 1 when it does. Without the channel the best the receiver can d
 1/4; with ``--bits`` ≥ 2 a code that names the side reaches 1.
 
 Both agents are the training's ``AgentPolicy`` (``--encoder``, shared parameters with
-an agent id unless ``--independent``), the sender's straight-through bits reach the
+an agent id unless ``--independent``, ``--input-norm`` for ``PolicyConfig.input_norm``), the sender's straight-through bits reach the
 receiver through ``relay``, and the loss is built from the training's kernels
 (``actor_critic_loss``, the running advantage scale): the receiver's move
 actor-critic and the sender's message actor-critic on the team reward, with the
@@ -24,7 +24,7 @@ team success of the training batches (sampled symbols and moves, as trained) at 
 points, and of 4,096 fresh games with the most likely symbols and moves at the end.
 A seed counts as solved at a final greedy success of 0.95 or more.
 
-    mjnav bench signal [--gradient both] [--bits 6] [--seeds 5] [--updates 3000]
+    mjnav bench signal [--gradient both] [--bits 6] [--seeds 5] [--updates 3000] [--input-norm]
 """
 
 from __future__ import annotations
@@ -62,6 +62,7 @@ class GameConfig:
     gradient: str = "both"
     encoder: str = "flat"
     share_parameters: bool = True
+    input_norm: bool = False
     updates: int = 3000
     batch: int = 256
     lr: float = 5e-4
@@ -128,7 +129,7 @@ def train_seed(config: GameConfig, seed: int, marks: tuple[int, ...]) -> dict[st
     policy_config = PolicyConfig(
         view=VIEW, encoder="flat" if config.encoder == "flat" else "rgcn",
         abstractor="none", encoder_layers=2, hidden=16, comm_bits=config.bits,
-        share_parameters=config.share_parameters,
+        share_parameters=config.share_parameters, input_norm=config.input_norm,
     )  # fmt: skip
     with torch.random.fork_rng():  # the initialisation draws from torch's global RNG
         torch.manual_seed(seed)
@@ -175,6 +176,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--encoder", choices=("flat", "rgcn"), default="flat")
     parser.add_argument("--independent", action="store_true",
                         help="one network per agent instead of one shared with an agent id")  # fmt: skip
+    parser.add_argument("--input-norm", action="store_true",
+                        help="normalise the torso input per feature (PolicyConfig.input_norm)")  # fmt: skip
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--updates", type=int, default=3000)
     parser.add_argument("--batch", type=int, default=256)
@@ -187,7 +190,8 @@ def main(argv: list[str] | None = None) -> None:
     torch.set_num_threads(1)
     gradients = GRADIENTS if args.gradient == "all" else (args.gradient,)
     marks = tuple(sorted({max(1, args.updates * k // 4) for k in (1, 2, 3, 4)}))
-    print(f"signalling game: {args.bits} bits, {args.encoder} encoder, "
+    norm = ", torso input normalised" if args.input_norm else ""
+    print(f"signalling game: {args.bits} bits, {args.encoder} encoder{norm}, "
           f"{'independent' if args.independent else 'shared'} networks, {args.updates} updates "
           f"of {args.batch} games, lr {args.lr}, entropy move {args.move_entropy} / message "
           f"{args.message_entropy}; without the channel 0.25")  # fmt: skip
@@ -198,7 +202,7 @@ def main(argv: list[str] | None = None) -> None:
         try:
             config = GameConfig(
                 bits=args.bits, gradient=gradient, encoder=args.encoder,
-                share_parameters=not args.independent, updates=args.updates, batch=args.batch,
+                share_parameters=not args.independent, input_norm=args.input_norm, updates=args.updates, batch=args.batch,
                 lr=args.lr, move_entropy=args.move_entropy, message_entropy=args.message_entropy,
             )  # fmt: skip
         except ValueError as error:

@@ -147,3 +147,18 @@ def test_the_entropy_schedule_reaches_the_loss():
         end, _ = rollout_loss(local, rollout, state, spec)
     entropies = sum(info[f"agent{i}_entropy"] for i in range(2))
     assert abs(float(end - start) - 0.5 * entropies) < 1e-4
+
+
+@pytest.mark.parametrize("algorithm", ["a3c", "ppo"])
+def test_running_input_statistics_reach_the_shared_model_and_the_checkpoint(tmp_path, algorithm):
+    env = NavConfig(size=(7, 7), view=5, comm_bits=2, max_steps=20)
+    base = {"workers": 2, "envs_per_worker": 2, "total_steps": 400, "eval_every": 400,
+            "eval_episodes": 2, "max_restarts": 0, "algorithm": algorithm}  # fmt: skip
+    spec = TrainSpec.build(env, {**TINY_POLICY, "input_norm": True}, base)
+    train(spec, tmp_path, quiet=True)
+    models = load_checkpoint(tmp_path / "checkpoint.pt")["models"]
+    seen = [int(v) for k, v in models.items() if k.endswith("input_norm.batches")]
+    assert len(seen) == 2  # one norm per agent's network
+    assert all(n > 0 for n in seen)  # the workers' statistics reached the shared model
+    means = [v for k, v in models.items() if k.endswith("input_norm.mean")]
+    assert all(bool((m != 0).any()) for m in means)
