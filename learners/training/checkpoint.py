@@ -28,6 +28,9 @@ VERSION = 1
 #: Config entries a checkpoint must agree on ("table.key"; "policy" means all of it).
 COMPATIBLE_KEYS = ("env.n_agents", "env.view", "env.comm_bits", "env.observe_position", "policy")
 REQUIRED = ("config", "models", "optimizer", "counters", "rng")
+#: Config entries added after checkpoints were written, with the value every older run
+#: had in effect: a checkpoint without the entry is compared as if it held that value.
+ADDED_DEFAULTS: dict[str, Any] = {"policy.input_norm": False}
 
 
 class CheckpointError(UserError, ValueError):
@@ -95,11 +98,12 @@ def check_compatible(
     for key in COMPATIBLE_KEYS:
         old, new = get(saved, key), get(current, key)
         if isinstance(old, dict) and isinstance(new, dict):
-            diffs += [
-                f"{key}.{k}: checkpoint {old.get(k)!r}, asked {new.get(k)!r}"
-                for k in sorted(set(old) | set(new))
-                if old.get(k) != new.get(k)
-            ]
+            for k in sorted(set(old) | set(new)):
+                dotted = f"{key}.{k}"
+                was = old.get(k, ADDED_DEFAULTS.get(dotted))
+                now = new.get(k, ADDED_DEFAULTS.get(dotted))
+                if was != now:
+                    diffs.append(f"{dotted}: checkpoint {was!r}, asked {now!r}")
         elif old != new:
             diffs.append(f"{key}: checkpoint {old!r}, asked {new!r}")
     if diffs:

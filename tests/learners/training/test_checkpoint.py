@@ -75,3 +75,12 @@ def test_other_versions_and_incomplete_payloads_are_refused(tmp_path):
 
 def test_check_compatible_accepts_equal_configs():
     check_compatible(CONFIG, CONFIG)
+
+
+def test_an_entry_added_since_a_checkpoint_was_written_is_compared_at_its_old_value(tmp_path):
+    path = save_checkpoint(tmp_path / "c.pt", payload())  # written before policy.input_norm
+    load_checkpoint(path, {**CONFIG, "policy": {**CONFIG["policy"], "input_norm": False}})
+    with pytest.raises(CheckpointError, match="policy.input_norm: checkpoint False, asked True"):
+        load_checkpoint(path, {**CONFIG, "policy": {**CONFIG["policy"], "input_norm": True}})
+    with pytest.raises(CheckpointError, match="policy.readout: checkpoint None, asked 'pool'"):
+        load_checkpoint(path, {**CONFIG, "policy": {**CONFIG["policy"], "readout": "pool"}})

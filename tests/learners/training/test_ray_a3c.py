@@ -72,6 +72,17 @@ def test_ray_trains_the_tiny_configuration_and_the_weights_change(tmp_path):
     assert (tmp_path / "run" / "config.json").exists()
 
 
+def test_ray_workers_hand_their_running_input_statistics_to_the_learner(tmp_path):
+    env = NavConfig(size=(7, 7), view=5, comm_bits=2, max_steps=25)
+    base = {"workers": 2, "envs_per_worker": 2, "t_max": 20, "total_steps": 200,
+            "eval_every": 200, "eval_episodes": 2, "max_restarts": 0}  # fmt: skip
+    spec = TrainSpec.build(env, {**TINY_POLICY, "input_norm": True}, base)
+    train(spec, tmp_path, quiet=True)
+    models = load_checkpoint(tmp_path / "checkpoint.pt")["models"]
+    seen = [int(v) for k, v in models.items() if k.endswith("input_norm.batches")]
+    assert len(seen) == 2 and all(n > 0 for n in seen)
+
+
 def kill_actor_once(log: list, idle: bool = False):
     def hook(learner) -> None:
         if not log:
