@@ -65,6 +65,11 @@ mjnav run comm_control --eval-workers 2 --quiet && copy comm_control comm_contro
 mjnav run comm_control --seeds 1 --set train.message_entropy_coef=0.0 \
   --set 'scenario.description="comm_control with no message entropy bonus (message_entropy_coef 0, against 0.01): seed 0."' \
   --eval-workers 2 --quiet --out runs/comm_control_msgent0 && copy comm_control_msgent0 comm_control_msgent0
+# The same with the torso input normalised per feature (PolicyConfig.input_norm, which
+# lets the pipeline learn the one-step game of `mjnav bench signal`; about 14 min).
+mjnav run comm_control --set policy.input_norm=true \
+  --set 'scenario.description="comm_control with the torso input normalised (policy.input_norm = true): 0 vs 6 message bits, 2 seeds."' \
+  --eval-workers 2 --quiet --out runs/comm_control_norm && copy comm_control_norm comm_control_norm
 # How far 2M is from the plateau: Fig. 2's none at 4M and 8M steps, flat at 4M / 8M / 16M,
 # mlp at 4M (seed 0; training 1,244 + 2,413 s for none, 324 + 491 + 945 s for flat).
 mjnav run paper_budget --eval-workers 2 --quiet && copy paper_budget paper_budget
