@@ -14,6 +14,10 @@ Its summary gives:
   senders not yet on the goal;
 - I(received symbol; next move) over receivers not yet on the goal, leaving out each
   episode's first step (the all-zero start message);
+- what a robot waiting on the goal could tell: I(symbol; goal cell) over senders on the
+  goal, and I(received symbol; next move) over the receivers above whose sender is on
+  the goal (it arrived by the step the message was received on, so the message's first
+  step may precede the arrival by one);
 - each with ``learners.evaluation.stats.permutation_null``: what the estimator reads on
   the same samples with the pairing broken.
 
@@ -72,6 +76,9 @@ class ChannelProbe:
         self.direction: list[np.ndarray] = []
         self.received: list[np.ndarray] = []
         self.moves: list[np.ndarray] = []
+        self.waiting_sent: list[np.ndarray] = []  # senders on the goal: symbol, goal cell
+        self.waiting_cell: list[np.ndarray] = []
+        self.from_waiting: list[np.ndarray] = []  # received from a sender on the goal
 
     def __call__(self, record: StepRecord) -> None:
         if record.outputs[0].message_symbol is None:
@@ -84,19 +91,31 @@ class ChannelProbe:
             self.sent.append(symbol[active])
             self.in_view.append(seen[active])
             self.direction.append(direction[active])
+            cell = record.goals[:, 0].astype(np.int64) * 100_000 + record.goals[:, 1]
+            self.waiting_sent.append(symbol[~active])
+            self.waiting_cell.append(cell[~active])
             assert record.obs.messages is not None
             listening = active & (record.steps > 0)
-            for slot in range(self.n - 1):  # senders in increasing order without i
+            senders = [j for j in range(self.n) if j != i]  # increasing order without i
+            for slot, j in enumerate(senders):
                 got = _symbols(record.obs.messages[:, i, slot])
                 self.received.append(got[listening])
                 self.moves.append(record.moves[listening, i])
+                self.from_waiting.append(record.arrived[listening, j])
 
     def summary(self, rng: np.random.Generator, null_draws: int = 20) -> dict[str, Any]:
         sent, in_view = np.concatenate(self.sent), np.concatenate(self.in_view)
         direction = np.concatenate(self.direction)
         received, moves = np.concatenate(self.received), np.concatenate(self.moves)
+        waiting_sent, waiting_cell = (
+            np.concatenate(self.waiting_sent),
+            np.concatenate(self.waiting_cell),
+        )
+        from_waiting = np.concatenate(self.from_waiting)
 
-        def mi(x: np.ndarray, y: np.ndarray) -> dict[str, float]:
+        def mi(x: np.ndarray, y: np.ndarray) -> dict[str, float | None]:
+            if x.size == 0:  # e.g. no sender reached the goal
+                return {"bits": None, "null_mean": None, "null_max": None}
             null_mean, null_max = permutation_null(x, y, rng, null_draws)
             return {"bits": mutual_information(x, y), "null_mean": null_mean,
                     "null_max": null_max}  # fmt: skip
@@ -110,6 +129,10 @@ class ChannelProbe:
             "mi_symbol_goal_in_view": mi(sent, in_view),
             "mi_symbol_goal_direction": mi(sent, direction),
             "mi_received_next_move": mi(received, moves),
+            "samples_waiting_sent": int(waiting_sent.size),
+            "samples_from_waiting": int(from_waiting.sum()),
+            "mi_waiting_symbol_goal_cell": mi(waiting_sent, waiting_cell),
+            "mi_from_waiting_next_move": mi(received[from_waiting], moves[from_waiting]),
             "move_entropy": entropy(moves),
         }
 

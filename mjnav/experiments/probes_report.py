@@ -110,16 +110,26 @@ def channel_section(evals: dict, probes: dict) -> list[str]:
         for key in ("mi_symbol_goal_in_view", "mi_symbol_goal_direction",
                     "mi_received_next_move"):  # fmt: skip
             cells.append(f"{mean(key, 'bits'):.4f} (null {mean(key, 'null_mean'):.4f})")
+        for key in ("mi_waiting_symbol_goal_cell", "mi_from_waiting_next_move"):
+            # Absent from probes written before these were measured; None without samples.
+            have = [c for c in channels if c.get(key, {}).get("bits") is not None]
+            cells.append(f"{mean(key, 'bits', have):.4f} (null {mean(key, 'null_mean', have):.4f})"
+                         if have else "–")  # fmt: skip
         mi_rows.append(f"| {variant} | {len(channels)} | " + " | ".join(cells) + " |")
     if mi_rows:
         lines += ["Mutual information in bits (mean over seeds; Miller–Madow corrected; in "
                   "brackets the permutation null, what the estimator reads on the same "
                   "samples with the pairing broken). Senders and receivers not yet on the "
                   "goal; a receiver's first step, with the all-zero start message, is left "
-                  "out. Goal direction: the compass sign of the goal's offset (9 values).", "",
+                  "out. Goal direction: the compass sign of the goal's offset (9 values). The "
+                  "last two columns: what a robot waiting on the goal could tell, I(symbol; "
+                  "goal cell) over senders on the goal, and I(received; next move) over the "
+                  "receivers whose sender is on the goal (mean over the seeds that have such "
+                  "samples; – where none has).", "",
                   "| variant | seeds | symbols used | symbol entropy | I(symbol; goal in view) "
-                  "| I(symbol; goal direction) | I(received; next move) |",
-                  "|---|---|---|---|---|---|---|", *mi_rows, ""]  # fmt: skip
+                  "| I(symbol; goal direction) | I(received; next move) "
+                  "| I(symbol; goal cell), on the goal | I(received; next move), from the goal |",
+                  "|---|---|---|---|---|---|---|---|---|", *mi_rows, ""]  # fmt: skip
     return lines
 
 

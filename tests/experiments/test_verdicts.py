@@ -231,6 +231,8 @@ def test_channel_evaluations_probes_claims_and_a_scenario_on_its_policies(tmp_pa
     assert "| mlp | complete | complete |" in report and "Provisional" not in report
     assert "| **abstraction_helps** | reward, eval `d` | mlp > none | 2 |" in report
     assert "zero (`d_zero` vs `d`)" in report and "I(received; next move)" in report
+    assert "I(symbol; goal cell), on the goal" in report
+    assert "samples_waiting_sent" in probes["channel"]
     assert (runs / "two" / "plots" / "abstraction_mlp.png").stat().st_size > 1000
     # The later scenario trains nothing and writes its evaluations in its own directory.
     assert main(["run", str(tmp_path / "later.toml"), "--out", str(runs / "later"), "--quiet"]) == 0

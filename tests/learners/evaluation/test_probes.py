@@ -66,14 +66,14 @@ def test_interventions_are_reproducible_and_intact_is_the_default():
     )
 
 
-def _record(symbols, tiles, positions, goals, moves, received, steps):
+def _record(symbols, tiles, positions, goals, moves, received, steps, arrived=None):
     outputs = [PolicyOutput(torch.zeros(len(steps), 4), torch.zeros(len(steps)), None,
                             torch.tensor(0.0), message_symbol=torch.as_tensor(s))
                for s in symbols]  # fmt: skip
     obs = BatchObs(tiles, received, None)
     n = len(steps)
-    return StepRecord(np.arange(n), obs, outputs, moves, positions, goals,
-                      np.zeros((n, 2), bool), steps)  # fmt: skip
+    arrived = np.zeros((n, 2), bool) if arrived is None else arrived
+    return StepRecord(np.arange(n), obs, outputs, moves, positions, goals, arrived, steps)
 
 
 def test_channel_probe_measures_a_symbol_that_names_the_goal_in_view():
@@ -146,3 +146,45 @@ def test_probes_refuse_what_the_policy_lacks():
     flat = make_policies(TrainSpec.build(CONFIG, {"encoder": "flat", "abstractor": "none"}).policy)
     with pytest.raises(ValueError, match="no graph abstractor"):
         AbstractionProbe(list(flat), CONFIG, "all14")
+
+
+def test_channel_probe_measures_a_robot_on_the_goal_naming_its_cell():
+    rng = np.random.default_rng(0)
+    probe = ChannelProbe(NavConfig(size=7, comm_bits=2))
+    cells = np.array([[1, 1], [1, 5], [5, 1], [5, 5]])
+    for _ in range(50):
+        n = 40
+        k = rng.integers(0, 4, n)  # which of four cells holds the goal
+        arrived = np.stack([rng.random(n) < 0.5, np.zeros(n, bool)], axis=1)
+        # Robot 0 on the goal names the goal's cell; elsewhere both babble.
+        symbols = [np.where(arrived[:, 0], k, rng.integers(0, 4, n)), rng.integers(0, 4, n)]
+        received = rng.integers(0, 2, (n, 2, 1, 2)).astype(np.uint8)
+        heard = received[:, 1, 0, 0].astype(np.int64) * 2 + received[:, 1, 0, 1]
+        moves = rng.integers(0, 4, (n, 2))
+        moves[:, 1] = np.where(arrived[:, 0], heard, moves[:, 1])  # robot 1 obeys the waiting one
+        probe(_record(symbols, np.zeros((n, 2, 7, 7), np.int8), rng.integers(0, 7, (n, 2, 2)),
+                      cells[k], moves, received, np.ones(n, np.int64), arrived))  # fmt: skip
+    summary = probe.summary(np.random.default_rng(1), null_draws=5)
+    assert summary["samples_waiting_sent"] == pytest.approx(1000, rel=0.1)
+    assert summary["samples_from_waiting"] == pytest.approx(1000, rel=0.1)
+    # The symbol is the cell (4 equally likely): I = H(cell) = 2 bits; so is the move.
+    assert summary["mi_waiting_symbol_goal_cell"]["bits"] == pytest.approx(2.0, abs=0.02)
+    assert summary["mi_waiting_symbol_goal_cell"]["null_mean"] < 0.02
+    assert summary["mi_from_waiting_next_move"]["bits"] == pytest.approx(2.0, abs=0.02)
+    # Pooled with the receivers whose sender is not on the goal, it is far less.
+    assert summary["mi_received_next_move"]["bits"] < 1.0
+
+
+def test_channel_probe_without_a_sender_on_the_goal_reports_none():
+    rng = np.random.default_rng(0)
+    probe = ChannelProbe(NavConfig(size=7, comm_bits=1))
+    n = 30
+    received = rng.integers(0, 2, (n, 2, 1, 1)).astype(np.uint8)
+    probe(_record([rng.integers(0, 2, n)] * 2, np.zeros((n, 2, 7, 7), np.int8),
+                  rng.integers(0, 7, (n, 2, 2)), rng.integers(0, 7, (n, 2)),
+                  rng.integers(0, 4, (n, 2)), received, np.ones(n, np.int64)))  # fmt: skip
+    summary = probe.summary(np.random.default_rng(1), null_draws=2)
+    assert summary["samples_waiting_sent"] == 0 and summary["samples_from_waiting"] == 0
+    assert summary["mi_waiting_symbol_goal_cell"] == {"bits": None, "null_mean": None,
+                                                      "null_max": None}  # fmt: skip
+    assert summary["mi_symbol_goal_in_view"]["bits"] is not None
