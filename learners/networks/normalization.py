@@ -10,9 +10,8 @@ Why a policy needs it (``mjnav bench signal``): a feature that is nearly the sam
 every sample (most of a ReLU readout, all of it for a receiver whose view is empty)
 acts as a bias, and with hundreds of them the torso's effective bias learning rate is
 hundreds of times that of the few features that differ (the message bits, the one tile
-that tells where the goal is). In the one-step signalling game the unnormalised
-pipeline stayed at chance in 3 of 3 seeds where the same pipeline with this module
-solved 3 of 3.
+that tells where the goal is). In the one-step signalling game the pipeline without it
+stayed at chance in 5 of 5 seeds and with it solved 5 of 5 (``benchmarks/README.md``).
 
 The statistics are a cumulative average over the first ``1 / (1 - decay)`` batches and
 an exponential moving average after that (the readout they follow is learned, so old
