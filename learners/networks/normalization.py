@@ -6,11 +6,13 @@ does in PPO implementations (Stable-Baselines3's ``VecNormalize``, CleanRL's
 ``NormalizeObservation``), but applied to a policy's torso input: the perception's
 readout together with the received message bits and the flags.
 
-Why a policy needs it (``mjnav bench signal``): a feature that is nearly the same in
+Why a policy may need it (``mjnav bench signal``): a feature that is nearly the same in
 every sample (most of a ReLU readout, all of it for a receiver whose view is empty)
-acts as a bias, and with hundreds of them the torso's effective bias learning rate is
-hundreds of times that of the few features that differ (the message bits, the one tile
-that tells where the goal is). In the one-step signalling game the pipeline without it
+acts as a bias. Our reading of the bisection is that with hundreds of them the torso's
+bias direction learns far faster than the weights of the few features that differ (the
+message bits, the one tile that tells where the goal is), and drowns them: an MLP
+receiver given 256 constant inputs beside the bits stayed at chance too, and centring
+alone did not help where normalising (which also scales the varying features up) did. In the one-step signalling game the pipeline without it
 stayed at chance in 5 of 5 seeds and with it solved 5 of 5 (``benchmarks/README.md``).
 
 The statistics are a cumulative average over the first ``1 / (1 - decay)`` batches and
