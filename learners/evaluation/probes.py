@@ -107,10 +107,8 @@ class ChannelProbe:
         sent, in_view = np.concatenate(self.sent), np.concatenate(self.in_view)
         direction = np.concatenate(self.direction)
         received, moves = np.concatenate(self.received), np.concatenate(self.moves)
-        waiting_sent, waiting_cell = (
-            np.concatenate(self.waiting_sent),
-            np.concatenate(self.waiting_cell),
-        )
+        waiting_sent = np.concatenate(self.waiting_sent)
+        waiting_cell = np.concatenate(self.waiting_cell)
         from_waiting = np.concatenate(self.from_waiting)
 
         def mi(x: np.ndarray, y: np.ndarray) -> dict[str, float | None]:

@@ -12,8 +12,9 @@ acts as a bias. Our reading of the bisection is that with hundreds of them the t
 bias direction learns far faster than the weights of the few features that differ (the
 message bits, the one tile that tells where the goal is), and drowns them: an MLP
 receiver given 256 constant inputs beside the bits stayed at chance too, and centring
-alone did not help where normalising (which also scales the varying features up) did. In the one-step signalling game the pipeline without it
-stayed at chance in 5 of 5 seeds and with it solved 5 of 5 (``benchmarks/README.md``).
+alone did not help where normalising (which also scales the varying features up) did.
+In the one-step signalling game the pipeline without it stayed at chance in 5 of 5
+seeds and with it solved 5 of 5 (``benchmarks/README.md``).
 
 The statistics are a cumulative average over the first ``1 / (1 - decay)`` batches and
 an exponential moving average after that (the readout they follow is learned, so old
@@ -122,12 +123,13 @@ def load_statistics(module: nn.Module, values: dict[str, Tensor]) -> None:
     shared model after its update, before it reloads the shared weights (the workers'
     updates interleave without a lock, like their gradient steps).
     """
-    expected = statistics(module)
-    if set(values) != set(expected):
+    buffers = dict(module.named_buffers())
+    expected = {f"{name}.{b}" if name else b for name, part in running_norms(module)
+                for b, _ in part.named_buffers(recurse=False)}  # fmt: skip
+    if set(values) != expected:
         raise ValueError(
             f"statistics for {sorted(values)}: expected the buffers {sorted(expected)}"
         )
-    buffers = dict(module.named_buffers())
     with torch.no_grad():
         for name, value in values.items():
             buffers[name].copy_(

@@ -169,9 +169,9 @@ def ppo_rollout(
     targets = rollout_targets(rollout, last, state, spec)
     rng = np.random.default_rng(int(torch.randint(0, 2**31, ()).item()))
     info: dict[str, float] = {}
-    for _ in range(cfg.epochs):
-        for copies in np.array_split(rng.permutation(env.num_envs), cfg.minibatches):
-            with frozen_statistics(local):  # replays use the statistics at the rollout's end
+    with frozen_statistics(local):  # replays use the statistics at the rollout's end
+        for _ in range(cfg.epochs):
+            for copies in np.array_split(rng.permutation(env.num_envs), cfg.minibatches):
                 loss, info = minibatch_loss(
                     local,
                     rollout,
@@ -181,7 +181,7 @@ def ppo_rollout(
                     abstraction_weight(cfg, state.global_step),
                     entropy_weight(cfg, state.progress),
                 )
-            local.zero_grad(set_to_none=True)
-            loss.backward()
-            info["grad_norm"] = step()
+                local.zero_grad(set_to_none=True)
+                loss.backward()
+                info["grad_norm"] = step()
     return rollout, info
