@@ -59,6 +59,9 @@ class NavConfig:
     """A pinned maze in the text form of ``mjnav.world.maze.Layout``; None draws a new one per episode."""
     max_layout_tries: int = 1000
     """Draws before ``generate_layout`` gives up on a density that leaves no solvable maze."""
+    goal_cells: tuple[tuple[int, int], ...] | None = None
+    """Interior cells (row, col) the goal is drawn from, uniformly per episode; None: any
+    interior cell (the paper). For controls where the goal's place is one of a few."""
 
     def __post_init__(self) -> None:
         if isinstance(self.size, int) and not isinstance(self.size, bool):
@@ -73,6 +76,16 @@ class NavConfig:
         _check(0.0 <= self.bit_flip_prob <= 1.0, "bit_flip_prob", self.bit_flip_prob, "in [0, 1]")
         _check(0.0 <= self.drop_prob <= 1.0, "drop_prob", self.drop_prob, "in [0, 1]")
         _check(self.max_layout_tries >= 1, "max_layout_tries", self.max_layout_tries, "≥ 1")
+        if self.goal_cells is not None:
+            h, w = self.size
+            _check(len(self.goal_cells) > 0, "goal_cells", self.goal_cells, "at least one cell")
+            for r, c in self.goal_cells:
+                _check(1 <= r <= h - 2 and 1 <= c <= w - 2, "goal_cells", self.goal_cells,
+                       f"interior cells of the {h}×{w} maze (row 1..{h - 2}, column 1..{w - 2})")  # fmt: skip
+            _check(len(set(self.goal_cells)) == len(self.goal_cells), "goal_cells",
+                   self.goal_cells, "distinct cells")  # fmt: skip
+            _check(self.layout is None, "goal_cells", self.goal_cells,
+                   "None with a pinned layout (its text fixes the goal)")  # fmt: skip
         if self.layout is not None:
             try:
                 pinned = Layout.from_text(self.layout)

@@ -22,6 +22,7 @@ Text form (for pinned mazes in tests and scenario files)::
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -176,16 +177,20 @@ def generate_layout(
     n_agents: int,
     rng: np.random.Generator,
     max_tries: int = 1000,
+    goal_cells: Sequence[Cell] | None = None,
 ) -> Layout:
     """Draw a random solvable layout.
 
     Clutter, goal and starts are drawn together from the interior cells without
     replacement; a draw whose starts cannot all reach the goal is discarded and
-    drawn again from the same generator, at most ``max_tries`` times.
+    drawn again from the same generator, at most ``max_tries`` times. With
+    ``goal_cells`` the goal is drawn uniformly from those cells first, and clutter and
+    starts from the other interior cells (the draws without it are unchanged).
 
     Raises:
-        ValueError: when the grid has too few interior cells, or no solvable draw
-            was found within ``max_tries`` (the density is too high for this size).
+        ValueError: when the grid has too few interior cells, a goal cell is not an
+            interior cell, or no solvable draw was found within ``max_tries`` (the
+            density is too high for this size).
     """
     h, w = shape
     if h < 3 or w < 3:
@@ -201,8 +206,19 @@ def generate_layout(
             f"density {density} puts {k} walls in {interior} interior cells, leaving no room "
             f"for a goal and {n_agents} starts"
         )
+    goal_index = None
+    if goal_cells is not None:
+        goal_index = np.array([_interior_index(cell, shape) for cell in goal_cells])
+        if goal_index.size == 0:
+            raise ValueError("goal_cells is empty: expected at least one interior cell")
     for _ in range(max_tries):
-        chosen = rng.choice(interior, size=k + 1 + n_agents, replace=False)
+        if goal_index is None:
+            chosen = rng.choice(interior, size=k + 1 + n_agents, replace=False)
+        else:
+            goal = goal_index[rng.integers(goal_index.size)]
+            others = np.delete(np.arange(interior), goal)
+            rest = rng.choice(others, size=k + n_agents, replace=False)
+            chosen = np.concatenate([rest[:k], [goal], rest[k:]])
         rows = 1 + chosen // (w - 2)
         cols = 1 + chosen % (w - 2)
         walls = np.ones((h, w), dtype=bool)
@@ -218,6 +234,18 @@ def generate_layout(
         f"{max_tries} tries: the clutter cuts the starts off the goal; lower the density "
         "or raise max_layout_tries"
     )
+
+
+def _interior_index(cell: Sequence[int], shape: tuple[int, int]) -> int:
+    """Index of an interior cell in the row-major order of the interior (H-2)×(W-2)."""
+    h, w = shape
+    r, c = (int(v) for v in cell)
+    if not (1 <= r <= h - 2 and 1 <= c <= w - 2):
+        raise ValueError(
+            f"goal cell {(r, c)} is not an interior cell of a {h}×{w} maze: expected row in "
+            f"1..{h - 2} and column in 1..{w - 2}"
+        )
+    return (r - 1) * (w - 2) + (c - 1)
 
 
 def distance_map(walls: np.ndarray, source: Cell) -> np.ndarray:

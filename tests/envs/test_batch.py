@@ -24,6 +24,7 @@ from mjnav.world.config import NavConfig
             reward_collision=-0.1,
         ),
         dict(n_agents=1, max_steps=30, density=0.25),
+        dict(comm_bits=6, max_steps=20, size=9, density=0.1, goal_cells=[[1, 1], [7, 7]]),
     ],
 )
 def test_batch_matches_env_step_by_step(config):

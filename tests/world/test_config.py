@@ -34,3 +34,19 @@ def test_round_trip_through_a_plain_dict():
 
 def test_an_int_size_means_a_square_maze():
     assert NavConfig(size=7).size == (7, 7)
+
+
+def test_goal_cells_come_from_toml_lists_and_are_checked():
+    cfg = NavConfig.from_dict({"size": 9, "goal_cells": [[1, 1], [7, 7]]})
+    assert cfg.goal_cells == ((1, 1), (7, 7))
+    assert NavConfig.from_dict(as_dict(cfg)) == cfg
+    with pytest.raises(ConfigError, match=r"goal_cells=.* expected interior cells of the 9×9"):
+        NavConfig(size=9, goal_cells=((0, 1),))
+    with pytest.raises(ConfigError, match="expected distinct cells"):
+        NavConfig(size=9, goal_cells=((1, 1), (1, 1)))
+    with pytest.raises(ConfigError, match="expected at least one cell"):
+        NavConfig(size=9, goal_cells=())
+    with pytest.raises(ConfigError, match="goal_cells=.* has the wrong type"):
+        NavConfig.from_dict({"goal_cells": [[1, 2, 3]]})
+    with pytest.raises(ConfigError, match="None with a pinned layout"):
+        NavConfig(n_agents=1, goal_cells=((1, 1),), layout="#####\n#0.G#\n#####")
