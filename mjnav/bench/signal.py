@@ -172,18 +172,22 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="mjnav bench signal", description=__doc__.splitlines()[0])
     parser.add_argument("--gradient", choices=GRADIENTS + ("all",), default="all",
                         help="which path trains the sender; 'all' runs the three in turn")  # fmt: skip
-    parser.add_argument("--bits", type=int, default=6)
-    parser.add_argument("--encoder", choices=("flat", "rgcn"), default="flat")
+    parser.add_argument("--bits", type=int, default=6, help="message bits (default 6)")
+    parser.add_argument("--encoder", choices=("flat", "rgcn"), default="flat",
+                        help="perception of the 3×3 views (default flat)")  # fmt: skip
     parser.add_argument("--independent", action="store_true",
                         help="one network per agent instead of one shared with an agent id")  # fmt: skip
     parser.add_argument("--input-norm", action="store_true",
                         help="normalise the torso input per feature (PolicyConfig.input_norm)")  # fmt: skip
-    parser.add_argument("--seeds", type=int, default=5)
-    parser.add_argument("--updates", type=int, default=3000)
-    parser.add_argument("--batch", type=int, default=256)
-    parser.add_argument("--lr", type=float, default=5e-4)
-    parser.add_argument("--move-entropy", type=float, default=0.01)
-    parser.add_argument("--message-entropy", type=float, default=0.01)
+    parser.add_argument("--seeds", type=int, default=5, help="training seeds 0..N-1 (default 5)")
+    parser.add_argument("--updates", type=int, default=3000,
+                        help="gradient updates a seed (default 3000)")  # fmt: skip
+    parser.add_argument("--batch", type=int, default=256, help="games an update (default 256)")
+    parser.add_argument("--lr", type=float, default=5e-4, help="Adam learning rate (default 5e-4)")
+    parser.add_argument("--move-entropy", type=float, default=0.01,
+                        help="entropy bonus of the receiver's move (default 0.01)")  # fmt: skip
+    parser.add_argument("--message-entropy", type=float, default=0.01,
+                        help="entropy bonus of the sender's symbol (default 0.01)")  # fmt: skip
     args = parser.parse_args(argv)
     if args.seeds < 1:
         parser.error(f"--seeds {args.seeds}: expected a positive integer")
