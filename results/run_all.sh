@@ -70,6 +70,18 @@ mjnav run comm_control --seeds 1 --set train.message_entropy_coef=0.0 \
 mjnav run comm_control --set policy.input_norm=true \
   --set 'scenario.description="comm_control with the torso input normalised (policy.input_norm = true): 0 vs 6 message bits, 2 seeds."' \
   --eval-workers 2 --quiet --out runs/comm_control_norm && copy comm_control_norm comm_control_norm
+# The same control with the goal in one of the room's four corners (env.goal_cells), with
+# input_norm: with the message entropy bonus, without it, and without it with every
+# message lost (env.drop_prob = 1), 2 seeds each, about 9 min a command.
+mjnav run comm_control_corners --set policy.input_norm=true \
+  --set 'scenario.description="comm_control_corners with the torso input normalised (policy.input_norm = true): 0 vs 6 message bits, 2 seeds."' \
+  --eval-workers 2 --quiet --out runs/comm_control_corners_norm && copy comm_control_corners_norm comm_control_corners_norm
+mjnav run comm_control_corners --set policy.input_norm=true --set train.message_entropy_coef=0.0 \
+  --set 'scenario.description="comm_control_corners with the torso input normalised (policy.input_norm = true) and no message entropy bonus (train.message_entropy_coef = 0): 0 vs 6 message bits, 2 seeds."' \
+  --eval-workers 2 --quiet --out runs/comm_control_corners_norm_msgent0 && copy comm_control_corners_norm_msgent0 comm_control_corners_norm_msgent0
+mjnav run comm_control_corners --set policy.input_norm=true --set train.message_entropy_coef=0.0 --set env.drop_prob=1.0 \
+  --set 'scenario.description="comm_control_corners_norm_msgent0 with every message lost in training and test (env.drop_prob = 1): the message head trains, nothing arrives; 2 seeds."' \
+  --eval-workers 2 --quiet --out runs/comm_control_corners_dropped && copy comm_control_corners_dropped comm_control_corners_dropped
 # How far 2M is from the plateau: Fig. 2's none at 4M and 8M steps, flat at 4M / 8M / 16M,
 # mlp at 4M (seed 0; training 1,244 + 2,413 s for none, 324 + 491 + 945 s for flat).
 mjnav run paper_budget --eval-workers 2 --quiet && copy paper_budget paper_budget
