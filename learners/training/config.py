@@ -80,6 +80,13 @@ class A3CConfig:
     over the run's budget (``training_progress``); None keeps it constant."""
     message_entropy_coef: float = 0.01
     """Weight of the message policy's entropy bonus."""
+    signalling_coef: float = 0.0
+    """Weight of a bonus on how much the message symbol depends on the sender's state:
+    H(the rollout's mean message policy) − the mean H(message policy), a plug-in
+    estimate of I(symbol; state) over the rollout (``returns.signalling_bonus``; the
+    information term of Eccles et al. 2019's positive-signalling loss, without its
+    target entropy). 0 (the paper) adds nothing; the message entropy bonus alone pushes
+    every state's symbol towards uniform, i.e. towards saying nothing."""
     value_coef: float = 0.5
     """Weight of both critics' squared-error loss."""
     abstraction_coef: float = 1e-3
@@ -124,6 +131,10 @@ class A3CConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name}={value!r} is invalid: expected a positive integer")
+        if not self.signalling_coef >= 0.0:
+            raise ValueError(
+                f"signalling_coef={self.signalling_coef!r} is invalid: expected a weight ≥ 0"
+            )
         for name in ("gamma", "gae_lambda"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(

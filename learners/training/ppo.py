@@ -31,7 +31,7 @@ from learners.networks.normalization import frozen_statistics
 from learners.networks.policy import PolicyOutput
 from learners.networks.team import TeamCarry
 from learners.training.config import TrainSpec, abstraction_weight, entropy_weight
-from learners.training.returns import masked_mean
+from learners.training.returns import masked_mean, signalling_bonus
 from learners.training.worker import (
     Rollout,
     WorkerState,
@@ -117,6 +117,10 @@ def minibatch_loss(
             m_value = 0.5 * (returns[..., i, 1] - values[..., i, 1]).square().mean()
             loss = loss + m_policy + cfg.value_coef * m_value - cfg.message_entropy_coef * m_entropy
             info[f"agent{i}_message_entropy"] = m_entropy.item()
+            if cfg.signalling_coef > 0:
+                signalling = signalling_bonus(logits)
+                loss = loss - cfg.signalling_coef * signalling
+                info[f"agent{i}_signalling"] = signalling.item()
         total = total + loss
     info["total"] = total.item()
     return total, info

@@ -1,4 +1,5 @@
-"""Small algorithm kernels of A3C: n-step returns, GAE, advantage scaling, the actor-critic loss.
+"""Small algorithm kernels of A3C: n-step returns, GAE, advantage scaling, the actor-critic loss,
+the signalling bonus.
 
 Time-major tensors: (T, B) for a rollout of T steps over B env copies.
 """
@@ -170,3 +171,19 @@ def actor_critic_loss(
         value=0.5 * (returns - values).square().mean(),
         entropy=masked_mean(entropy, active),
     )
+
+
+def signalling_bonus(logits: Tensor) -> Tensor:
+    """H(π̄) − mean H(π) of a batch of message policies, logits (..., S), in nats.
+
+    π̄ is the batch's mean policy: the bonus is the plug-in mutual information between the
+    symbol and which of the batch's states sent it, 0 when every state has the same
+    policy and log S at most (each state names its own symbol, all S used equally).
+    Maximising it is the information term of Eccles et al. (2019)'s positive signalling.
+    """
+    log_probs = torch.log_softmax(logits.reshape(-1, logits.shape[-1]), dim=-1)
+    probs = log_probs.exp()
+    conditional = -(probs * log_probs).sum(-1).mean()
+    mean = probs.mean(0)
+    marginal = -(mean * torch.log(mean.clamp_min(1e-12))).sum()
+    return marginal - conditional

@@ -43,7 +43,13 @@ from learners.networks.normalization import load_statistics, statistics
 from learners.networks.policy import PolicyOutput, make_policies
 from learners.networks.team import TeamCarry, choose_moves, sent_bits, team_step
 from learners.training.config import TrainSpec, abstraction_weight, entropy_weight, learning_rate
-from learners.training.returns import RunningScale, actor_critic_loss, gae, normalize
+from learners.training.returns import (
+    RunningScale,
+    actor_critic_loss,
+    gae,
+    normalize,
+    signalling_bonus,
+)
 from learners.training.shared_adam import SharedAdam
 from mjnav.envs.batch import BatchGridWorld, BatchObs, BatchStep
 from mjnav.envs.vector import make_batch_env
@@ -244,6 +250,10 @@ def rollout_loss(
             )  # fmt: skip
             loss = loss + message.total(cfg.value_coef, cfg.message_entropy_coef)
             info[f"agent{i}_message_entropy"] = message.entropy.item()
+            if cfg.signalling_coef > 0:
+                signalling = signalling_bonus(stack(steps, "message_logits"))
+                loss = loss - cfg.signalling_coef * signalling
+                info[f"agent{i}_signalling"] = signalling.item()
         total = total + loss
     info["total"] = total.item()
     info["entropy_coef"] = entropy  # the schedules' values, for TensorBoard

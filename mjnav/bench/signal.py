@@ -46,7 +46,7 @@ from learners.networks.policy import (
     sample_moves,
     set_greedy,
 )
-from learners.training.returns import RunningScale, actor_critic_loss
+from learners.training.returns import RunningScale, actor_critic_loss, signalling_bonus
 from mjnav.world.maze import MOVES
 from mjnav.world.tiles import Tile
 
@@ -68,6 +68,7 @@ class GameConfig:
     lr: float = 5e-4
     move_entropy: float = 0.01
     message_entropy: float = 0.01
+    signalling: float = 0.0
     value_coef: float = 0.5
 
     def __post_init__(self) -> None:
@@ -154,6 +155,8 @@ def train_seed(config: GameConfig, seed: int, marks: tuple[int, ...]) -> dict[st
             loss = loss + config.value_coef * message.value
         else:
             loss = loss + message.total(config.value_coef, config.message_entropy)
+        if config.signalling > 0:  # A3CConfig.signalling_coef's bonus on the sender's symbol
+            loss = loss - config.signalling * signalling_bonus(said.message_logits)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
@@ -188,6 +191,9 @@ def main(argv: list[str] | None = None) -> None:
                         help="entropy bonus of the receiver's move (default 0.01)")  # fmt: skip
     parser.add_argument("--message-entropy", type=float, default=0.01,
                         help="entropy bonus of the sender's symbol (default 0.01)")  # fmt: skip
+    parser.add_argument("--signalling", type=float, default=0.0,
+                        help="weight of the signalling bonus on the sender's symbol, as "
+                        "train.signalling_coef (default 0)")  # fmt: skip
     args = parser.parse_args(argv)
     if args.seeds < 1:
         parser.error(f"--seeds {args.seeds}: expected a positive integer")
@@ -198,7 +204,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"signalling game: {args.bits} bits, {args.encoder} encoder{norm}, "
           f"{'independent' if args.independent else 'shared'} networks, {args.updates} updates "
           f"of {args.batch} games, lr {args.lr}, entropy move {args.move_entropy} / message "
-          f"{args.message_entropy}; without the channel 0.25")  # fmt: skip
+          f"{args.message_entropy}, signalling {args.signalling}; without the channel 0.25")  # fmt: skip
     header = " | ".join(f"success @{m}" for m in marks)
     print(f"| gradient | seed | {header} | greedy | s |")
     print("|---|---|" + "---|" * len(marks) + "---|---|")
@@ -208,6 +214,7 @@ def main(argv: list[str] | None = None) -> None:
                 bits=args.bits, gradient=gradient, encoder=args.encoder,
                 share_parameters=not args.independent, input_norm=args.input_norm, updates=args.updates, batch=args.batch,
                 lr=args.lr, move_entropy=args.move_entropy, message_entropy=args.message_entropy,
+                signalling=args.signalling,
             )  # fmt: skip
         except ValueError as error:
             parser.error(str(error))

@@ -99,6 +99,7 @@ def test_spec_round_trips_and_keeps_policy_in_step_with_the_env():
         ("lr", 0.0),
         ("lr_schedule", "cosine"),
         ("entropy_coef_end", -0.1),
+        ("signalling_coef", -0.01),
     ],  # fmt: skip
 )
 def test_hyperparameters_are_checked(field, value):
@@ -147,6 +148,42 @@ def test_the_entropy_schedule_reaches_the_loss():
         end, _ = rollout_loss(local, rollout, state, spec)
     entropies = sum(info[f"agent{i}_entropy"] for i in range(2))
     assert abs(float(end - start) - 0.5 * entropies) < 1e-4
+
+
+@pytest.mark.parametrize("algorithm", ["a3c", "ppo"])
+def test_the_signalling_bonus_reaches_the_loss(algorithm):
+    """signalling_coef adds −coef × the bonus of each agent's message policies."""
+    import numpy as np
+    import torch
+
+    from learners.training.ppo import minibatch_loss, rollout_targets
+    from learners.training.worker import collect, rollout_loss, start_worker
+
+    def spec(coef: float) -> TrainSpec:
+        return TrainSpec.build(
+            NavConfig(size=7, max_steps=20, comm_bits=3),
+            {"abstractor": "none", "encoder_layers": 1, "hidden": 8, "core_size": 8,
+             "head_hidden": 8},
+            {"envs_per_worker": 2, "t_max": 4, "advantage_norm": "none",
+             "signalling_coef": coef, "algorithm": algorithm},
+        )  # fmt: skip
+
+    plain, bonus = spec(0.0), spec(0.3)
+    env, local, state = start_worker(plain, 0)
+    with torch.no_grad():
+        rollout = collect(local, env, state, 4)
+        if algorithm == "a3c":
+            without, _ = rollout_loss(local, rollout, state, plain)
+            with_bonus, info = rollout_loss(local, rollout, state, bonus)
+        else:
+            last = state.team.act(local, state.obs, plain.env.size)
+            targets = rollout_targets(rollout, last, state, plain)
+            copies = np.arange(env.num_envs)
+            without, _ = minibatch_loss(local, rollout, copies, targets, plain, 0.0)
+            with_bonus, info = minibatch_loss(local, rollout, copies, targets, bonus, 0.0)
+    bonuses = [info[f"agent{i}_signalling"] for i in range(2)]
+    assert all(b > 0 for b in bonuses)  # untrained heads already differ a little by state
+    assert float(with_bonus - without) == pytest.approx(-0.3 * sum(bonuses), abs=1e-5)
 
 
 @pytest.mark.parametrize("algorithm", ["a3c", "ppo"])

@@ -7,7 +7,12 @@ import math
 import pytest
 import torch
 
-from learners.training.returns import actor_critic_loss, advantages, n_step_returns
+from learners.training.returns import (
+    actor_critic_loss,
+    advantages,
+    n_step_returns,
+    signalling_bonus,
+)
 
 
 def test_returns_discount_and_bootstrap():
@@ -105,3 +110,33 @@ def test_running_scale_keeps_quiet_rollouts_quiet():
     assert quiet.abs().max() < 0.01  # per-rollout normalisation would blow this up to 1
     with pytest.raises(ValueError, match="decay"):
         RunningScale(decay=1.0)
+
+
+def test_signalling_bonus_is_the_information_of_symbol_and_state():
+    symbols = 8
+    uniform = torch.zeros(5, 3, symbols)
+    assert float(signalling_bonus(uniform)) == pytest.approx(0.0, abs=1e-6)
+    same = torch.full((4, symbols), -30.0)
+    same[:, 2] = 30.0  # every state sends symbol 2: no information
+    assert float(signalling_bonus(same)) == pytest.approx(0.0, abs=1e-5)
+    named = torch.full((symbols, symbols), -30.0)
+    named[torch.arange(symbols), torch.arange(symbols)] = 30.0  # each state its own symbol
+    assert float(signalling_bonus(named)) == pytest.approx(math.log(symbols), abs=1e-5)
+    halves = torch.full((2, 2, symbols), -30.0)  # (T, B, S): two symbols, each half the time
+    halves[0, :, 0] = 30.0
+    halves[1, :, 5] = 30.0
+    assert float(signalling_bonus(halves)) == pytest.approx(math.log(2), abs=1e-5)
+
+
+def test_ascending_the_signalling_bonus_makes_states_name_different_symbols():
+    torch.manual_seed(0)
+    logits = (0.01 * torch.randn(6, 4)).requires_grad_()
+    start = float(signalling_bonus(logits.detach()))
+    optimizer = torch.optim.SGD([logits], lr=1.0)
+    for _ in range(300):
+        optimizer.zero_grad()
+        (-signalling_bonus(logits)).backward()
+        optimizer.step()
+    assert start < 0.01
+    assert float(signalling_bonus(logits.detach())) > 0.9 * math.log(4)  # 6 states onto 4 symbols
+    assert len(set(logits.argmax(-1).tolist())) == 4
