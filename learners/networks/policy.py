@@ -260,6 +260,9 @@ class PolicyOutput:
     """int64 (B,) sampled symbol."""
     message_bits: Tensor | None = None
     """(B, bits) the symbol's bits, 0/1 forward, straight-through backward."""
+    counterfactual_move_logits: Tensor | None = None
+    """(B, 4) the move logits with the received messages of other rows of the batch, no
+    gradient (``AgentPolicy.listening``, in training); None otherwise."""
 
 
 class Trunk(nn.Module):
@@ -290,6 +293,8 @@ class AgentPolicy(nn.Module):
         super().__init__()
         self.config = config
         self.greedy = False  # eval mode: the most likely message symbol (set_greedy)
+        # training: also the moves with shuffled received messages (A3CConfig.listening_coef)
+        self.listening = False
         self.perception = FlatEncoder(config) if config.encoder == "flat" else GraphEncoder(config)
         inputs = self.perception.out_channels + 1  # + arrived flag
         if config.has_channel:
@@ -381,6 +386,9 @@ class AgentPolicy(nn.Module):
         out = PolicyOutput(move_logits, move_value, new_hidden, abstraction_loss)
         if self.config.comm_bits == 0:
             return out
+        counterfactual = None
+        if self.listening and self.training and self.config.has_channel:
+            counterfactual = self.counterfactual_moves(x, readout.shape[-1], states[0], generator)
         message_logits, message_value = heads[-1]
         if self.training or not self.greedy:
             one_hot = gumbel_softmax_st(message_logits, self.config.message_tau, generator)
@@ -389,7 +397,34 @@ class AgentPolicy(nn.Module):
         return PolicyOutput(
             move_logits, move_value, new_hidden, abstraction_loss, message_logits,
             message_value, one_hot.argmax(-1), symbols_to_bits(one_hot, self.bit_table),
+            counterfactual,
         )  # fmt: skip
+
+    @torch.no_grad()
+    def counterfactual_moves(
+        self, x: Tensor, readout: int, state: Tensor | None, generator: torch.Generator | None
+    ) -> Tensor:
+        """Move logits from the torso input ``x`` with each row's received bits taken from
+        another row, drawn by a random permutation of the batch. ``x`` may already be
+        normalised: a per-feature affine map commutes with permuting a column's rows.
+        The received bits sit after the readout and the arrived flag (``_inputs``)."""
+        start = readout + 1
+        stop = start + (self.config.n_agents - 1) * self.config.comm_bits
+        order = torch.randperm(x.shape[0], generator=generator)
+        shuffled = x.clone()
+        shuffled[:, start:stop] = x[order, start:stop]
+        heads, _ = self.trunks[0](shuffled, state)
+        return heads[0][0]
+
+
+def set_listening(policies: nn.Module | Sequence[nn.Module], listening: bool) -> None:
+    """Make every ``AgentPolicy`` in ``policies`` also compute, in training mode, its moves
+    with shuffled received messages (``PolicyOutput.counterfactual_move_logits``)."""
+    modules = [policies] if isinstance(policies, nn.Module) else list(policies)
+    for module in modules:
+        for part in module.modules():
+            if isinstance(part, AgentPolicy):
+                part.listening = listening
 
 
 def set_greedy(policies: nn.Module | Sequence[nn.Module], greedy: bool) -> None:

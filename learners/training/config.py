@@ -87,6 +87,13 @@ class A3CConfig:
     information term of Eccles et al. 2019's positive-signalling loss, without its
     target entropy). 0 (the paper) adds nothing; the message entropy bonus alone pushes
     every state's symbol towards uniform, i.e. towards saying nothing."""
+    listening_coef: float = 0.0
+    """Weight of a bonus on how much a receiver's move depends on what it received: the
+    total-variation distance between its move policy and the same policy with the
+    received messages of another env copy and agent of the batch (no gradient through
+    that one), over the agents still moving (``returns.listening_bonus``; Eccles et al.
+    2019's positive listening, the message-free policy estimated by shuffling). 0 (the
+    paper) adds nothing and skips the extra forward pass."""
     value_coef: float = 0.5
     """Weight of both critics' squared-error loss."""
     abstraction_coef: float = 1e-3
@@ -131,10 +138,11 @@ class A3CConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name}={value!r} is invalid: expected a positive integer")
-        if not self.signalling_coef >= 0.0:
-            raise ValueError(
-                f"signalling_coef={self.signalling_coef!r} is invalid: expected a weight ≥ 0"
-            )
+        for name in ("signalling_coef", "listening_coef"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(
+                    f"{name}={getattr(self, name)!r} is invalid: expected a weight ≥ 0"
+                )
         for name in ("gamma", "gae_lambda"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(

@@ -31,7 +31,7 @@ from learners.networks.normalization import frozen_statistics
 from learners.networks.policy import PolicyOutput
 from learners.networks.team import TeamCarry
 from learners.training.config import TrainSpec, abstraction_weight, entropy_weight
-from learners.training.returns import masked_mean, signalling_bonus
+from learners.training.returns import listening_bonus, masked_mean, signalling_bonus
 from learners.training.worker import (
     Rollout,
     WorkerState,
@@ -121,6 +121,13 @@ def minibatch_loss(
                 signalling = signalling_bonus(logits)
                 loss = loss - cfg.signalling_coef * signalling
                 info[f"agent{i}_signalling"] = signalling.item()
+            if cfg.listening_coef > 0:
+                listening = listening_bonus(
+                    torch.stack([o.move_logits for o in mine]),
+                    torch.stack([o.counterfactual_move_logits for o in mine]), active[..., i],
+                )  # fmt: skip
+                loss = loss - cfg.listening_coef * listening
+                info[f"agent{i}_listening"] = listening.item()
         total = total + loss
     info["total"] = total.item()
     return total, info

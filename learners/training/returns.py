@@ -1,5 +1,5 @@
 """Small algorithm kernels of A3C: n-step returns, GAE, advantage scaling, the actor-critic loss,
-the signalling bonus.
+the signalling and listening bonuses.
 
 Time-major tensors: (T, B) for a rollout of T steps over B env copies.
 """
@@ -187,3 +187,15 @@ def signalling_bonus(logits: Tensor) -> Tensor:
     mean = probs.mean(0)
     marginal = -(mean * torch.log(mean.clamp_min(1e-12))).sum()
     return marginal - conditional
+
+
+def listening_bonus(logits: Tensor, counterfactual: Tensor, active: Tensor | None = None) -> Tensor:
+    """Mean total-variation distance between the move policies of ``logits`` (..., A) and
+    of ``counterfactual`` (the same inputs with other received messages), in [0, 1].
+
+    The gradient reaches ``logits`` only: raising the bonus makes the policy depend on
+    its messages, not the counterfactual move towards it. ``active`` (...) averages over
+    the steps where the move mattered. Eccles et al. (2019)'s positive listening.
+    """
+    distance = 0.5 * (torch.softmax(logits, -1) - torch.softmax(counterfactual.detach(), -1))
+    return masked_mean(distance.abs().sum(-1), active)

@@ -40,13 +40,14 @@ from torch import Tensor, nn
 
 from learners.evaluation.metrics import batch_episode_metrics
 from learners.networks.normalization import load_statistics, statistics
-from learners.networks.policy import PolicyOutput, make_policies
+from learners.networks.policy import PolicyOutput, make_policies, set_listening
 from learners.networks.team import TeamCarry, choose_moves, sent_bits, team_step
 from learners.training.config import TrainSpec, abstraction_weight, entropy_weight, learning_rate
 from learners.training.returns import (
     RunningScale,
     actor_critic_loss,
     gae,
+    listening_bonus,
     normalize,
     signalling_bonus,
 )
@@ -254,6 +255,11 @@ def rollout_loss(
                 signalling = signalling_bonus(stack(steps, "message_logits"))
                 loss = loss - cfg.signalling_coef * signalling
                 info[f"agent{i}_signalling"] = signalling.item()
+            if cfg.listening_coef > 0:
+                listening = listening_bonus(stack(steps, "move_logits"),
+                                            stack(steps, "counterfactual_move_logits"), active[..., i])  # fmt: skip
+                loss = loss - cfg.listening_coef * listening
+                info[f"agent{i}_listening"] = listening.item()
         total = total + loss
     info["total"] = total.item()
     info["entropy_coef"] = entropy  # the schedules' values, for TensorBoard
@@ -282,6 +288,7 @@ def start_worker(spec: TrainSpec, seed: int) -> tuple[BatchGridWorld, nn.ModuleL
     # Built here, in the worker: MuJoCo envs create their renderers in this process.
     env = make_batch_env(spec.env, spec.a3c.envs_per_worker, spec.backend, spec.physics)
     local = make_policies(spec.policy)
+    set_listening(local, spec.a3c.listening_coef > 0)  # the listening bonus's counterfactual
     n = env.num_envs
     state = WorkerState(
         env.reset(seed % 2**31), TeamCarry.start(local, n), np.zeros((n, spec.env.n_agents)),

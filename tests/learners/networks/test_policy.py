@@ -15,6 +15,7 @@ from learners.networks.policy import (
     relay,
     sample_moves,
     set_greedy,
+    set_listening,
 )
 
 torch.set_num_threads(1)
@@ -195,3 +196,33 @@ def test_the_tile_readout_carries_each_kept_nodes_tile_and_zeroes_removed_ones(o
     assert torch.equal(nodes[0, 12, 8:], batch.features[0, 12, :5])  # the agent: SELF
     others = torch.cat([nodes[0, :12], nodes[0, 13:]])
     assert others.abs().sum() == 0  # removed nodes show neither state nor tile
+
+
+def test_counterfactual_moves_are_the_moves_with_another_rows_messages(observations):
+    from learners.networks.normalization import frozen_statistics
+
+    torch.manual_seed(0)
+    config = PolicyConfig(**SMALL, comm_bits=3, observe_position=True, encoder="flat",
+                          abstractor="none", input_norm=True)  # fmt: skip
+    policy = AgentPolicy(config)
+    batch = observation_tensors([observations["robot_1"]] * 6, size=(9, 9))
+    messages = torch.randint(0, 2, (6, 3)).float()
+    for _ in range(3):  # statistics away from their start, so normalisation matters
+        policy(batch, messages=torch.randint(0, 2, (6, 3)).float())
+    assert policy(batch, messages=messages).counterfactual_move_logits is None  # off
+    set_listening(policy, True)
+    before = int(policy.input_norm.batches)
+    with frozen_statistics(policy):
+        out = policy(batch, messages=messages, generator=torch.Generator().manual_seed(7))
+        order = torch.randperm(6, generator=torch.Generator().manual_seed(7))
+        set_listening(policy, False)
+        expected = policy(batch, messages=messages[order]).move_logits
+    assert int(policy.input_norm.batches) == before
+    assert not out.counterfactual_move_logits.requires_grad
+    torch.testing.assert_close(out.counterfactual_move_logits, expected)
+    assert not torch.allclose(out.counterfactual_move_logits, out.move_logits)
+    set_listening(policy, True)
+    policy(batch, messages=messages)
+    assert int(policy.input_norm.batches) == before + 1  # one update a forward, not two
+    policy.eval()
+    assert policy(batch, messages=messages).counterfactual_move_logits is None

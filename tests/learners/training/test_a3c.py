@@ -100,6 +100,7 @@ def test_spec_round_trips_and_keeps_policy_in_step_with_the_env():
         ("lr_schedule", "cosine"),
         ("entropy_coef_end", -0.1),
         ("signalling_coef", -0.01),
+        ("listening_coef", -0.5),
     ],  # fmt: skip
 )
 def test_hyperparameters_are_checked(field, value):
@@ -150,9 +151,10 @@ def test_the_entropy_schedule_reaches_the_loss():
     assert abs(float(end - start) - 0.5 * entropies) < 1e-4
 
 
+@pytest.mark.parametrize("bonus_name", ["signalling", "listening"])
 @pytest.mark.parametrize("algorithm", ["a3c", "ppo"])
-def test_the_signalling_bonus_reaches_the_loss(algorithm):
-    """signalling_coef adds −coef × the bonus of each agent's message policies."""
+def test_the_signalling_and_listening_bonuses_reach_the_loss(algorithm, bonus_name):
+    """signalling_coef (listening_coef) adds −coef × each agent's bonus."""
     import numpy as np
     import torch
 
@@ -165,11 +167,11 @@ def test_the_signalling_bonus_reaches_the_loss(algorithm):
             {"abstractor": "none", "encoder_layers": 1, "hidden": 8, "core_size": 8,
              "head_hidden": 8},
             {"envs_per_worker": 2, "t_max": 4, "advantage_norm": "none",
-             "signalling_coef": coef, "algorithm": algorithm},
+             f"{bonus_name}_coef": coef, "algorithm": algorithm},
         )  # fmt: skip
 
     plain, bonus = spec(0.0), spec(0.3)
-    env, local, state = start_worker(plain, 0)
+    env, local, state = start_worker(bonus, 0)
     with torch.no_grad():
         rollout = collect(local, env, state, 4)
         if algorithm == "a3c":
@@ -181,8 +183,8 @@ def test_the_signalling_bonus_reaches_the_loss(algorithm):
             copies = np.arange(env.num_envs)
             without, _ = minibatch_loss(local, rollout, copies, targets, plain, 0.0)
             with_bonus, info = minibatch_loss(local, rollout, copies, targets, bonus, 0.0)
-    bonuses = [info[f"agent{i}_signalling"] for i in range(2)]
-    assert all(b > 0 for b in bonuses)  # untrained heads already differ a little by state
+    bonuses = [info[f"agent{i}_{bonus_name}"] for i in range(2)]
+    assert all(b > 0 for b in bonuses)  # untrained heads already depend a little on both
     assert float(with_bonus - without) == pytest.approx(-0.3 * sum(bonuses), abs=1e-5)
 
 
