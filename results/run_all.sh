@@ -82,6 +82,14 @@ mjnav run comm_control_corners --set policy.input_norm=true --set train.message_
 mjnav run comm_control_corners --set policy.input_norm=true --set train.message_entropy_coef=0.0 --set env.drop_prob=1.0 \
   --set 'scenario.description="comm_control_corners_norm_msgent0 with every message lost in training and test (env.drop_prob = 1): the message head trains, nothing arrives; 2 seeds."' \
   --eval-workers 2 --quiet --out runs/comm_control_corners_dropped && copy comm_control_corners_dropped comm_control_corners_dropped
+# The same (input_norm, no message entropy bonus) with the signalling bonus, then with the
+# listening bonus too (Eccles et al. 2019; train.signalling_coef, train.listening_coef).
+mjnav run comm_control_corners --set policy.input_norm=true --set train.message_entropy_coef=0.0 --set train.signalling_coef=0.05 \
+  --set 'scenario.description="comm_control_corners with the torso input normalised (policy.input_norm = true), no message entropy bonus and a signalling bonus (train.signalling_coef = 0.05): 0 vs 6 message bits, 2 seeds."' \
+  --eval-workers 2 --quiet --out runs/comm_control_corners_signalling && copy comm_control_corners_signalling comm_control_corners_signalling
+mjnav run comm_control_corners --set policy.input_norm=true --set train.message_entropy_coef=0.0 --set train.signalling_coef=0.05 --set train.listening_coef=0.1 \
+  --set 'scenario.description="comm_control_corners with the torso input normalised (policy.input_norm = true), no message entropy bonus, a signalling bonus (train.signalling_coef = 0.05) and a listening bonus (train.listening_coef = 0.1): 0 vs 6 message bits, 2 seeds."' \
+  --eval-workers 2 --quiet --out runs/comm_control_corners_listening && copy comm_control_corners_listening comm_control_corners_listening
 # How far 2M is from the plateau: Fig. 2's none at 4M and 8M steps, flat at 4M / 8M / 16M,
 # mlp at 4M (seed 0; training 1,244 + 2,413 s for none, 324 + 491 + 945 s for flat).
 mjnav run paper_budget --eval-workers 2 --quiet && copy paper_budget paper_budget
