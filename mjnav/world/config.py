@@ -78,6 +78,11 @@ class NavConfig:
         _check(self.max_layout_tries >= 1, "max_layout_tries", self.max_layout_tries, "≥ 1")
         if self.goal_cells is not None:
             h, w = self.size
+            _check(all(isinstance(cell, (tuple, list)) and len(cell) == 2
+                       for cell in self.goal_cells), "goal_cells",
+                   self.goal_cells, "(row, col) pairs")  # fmt: skip
+            cells = tuple((int(r), int(c)) for r, c in self.goal_cells)  # lists from Python
+            object.__setattr__(self, "goal_cells", cells)
             _check(len(self.goal_cells) > 0, "goal_cells", self.goal_cells, "at least one cell")
             for r, c in self.goal_cells:
                 _check(1 <= r <= h - 2 and 1 <= c <= w - 2, "goal_cells", self.goal_cells,

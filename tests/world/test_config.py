@@ -48,5 +48,10 @@ def test_goal_cells_come_from_toml_lists_and_are_checked():
         NavConfig(size=9, goal_cells=())
     with pytest.raises(ConfigError, match="goal_cells=.* has the wrong type"):
         NavConfig.from_dict({"goal_cells": [[1, 2, 3]]})
+    assert NavConfig(size=9, goal_cells=[[2, 3]]).goal_cells == ((2, 3),)  # lists, from Python
+    with pytest.raises(ConfigError, match=r"goal_cells=.* expected \(row, col\) pairs"):
+        NavConfig(size=9, goal_cells=[[1, 2, 3]])
+    with pytest.raises(ConfigError, match=r"expected \(row, col\) pairs"):
+        NavConfig(size=9, goal_cells=[1, 2])
     with pytest.raises(ConfigError, match="None with a pinned layout"):
         NavConfig(n_agents=1, goal_cells=((1, 1),), layout="#####\n#0.G#\n#####")
