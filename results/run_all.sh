@@ -90,6 +90,11 @@ mjnav run comm_control_corners --set policy.input_norm=true --set train.message_
 mjnav run comm_control_corners --set policy.input_norm=true --set train.message_entropy_coef=0.0 --set train.signalling_coef=0.05 --set train.listening_coef=0.1 \
   --set 'scenario.description="comm_control_corners with the torso input normalised (policy.input_norm = true), no message entropy bonus, a signalling bonus (train.signalling_coef = 0.05) and a listening bonus (train.listening_coef = 0.1): 0 vs 6 message bits, 2 seeds."' \
   --eval-workers 2 --quiet --out runs/comm_control_corners_listening && copy comm_control_corners_listening comm_control_corners_listening
+# The signalling run on 8M steps a run (seed 0, about 25 min).
+mjnav run comm_control_corners --seeds 1 --set policy.input_norm=true --set train.message_entropy_coef=0.0 --set train.signalling_coef=0.05 \
+  --set train.total_steps=8000000 --set train.eval_every=1000000 \
+  --set 'scenario.description="comm_control_corners_signalling on 8M decision steps a run (train.total_steps = 8000000): seed 0."' \
+  --eval-workers 2 --quiet --out runs/comm_control_corners_signalling_8m && copy comm_control_corners_signalling_8m comm_control_corners_signalling_8m
 # How far 2M is from the plateau: Fig. 2's none at 4M and 8M steps, flat at 4M / 8M / 16M,
 # mlp at 4M (seed 0; training 1,244 + 2,413 s for none, 324 + 491 + 945 s for flat).
 mjnav run paper_budget --eval-workers 2 --quiet && copy paper_budget paper_budget
