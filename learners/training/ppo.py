@@ -31,10 +31,11 @@ from learners.networks.normalization import frozen_statistics
 from learners.networks.policy import PolicyOutput
 from learners.networks.team import TeamCarry
 from learners.training.config import TrainSpec, abstraction_weight, entropy_weight
-from learners.training.returns import listening_bonus, masked_mean, signalling_bonus
+from learners.training.returns import masked_mean
 from learners.training.worker import (
     Rollout,
     WorkerState,
+    channel_bonuses,
     collect,
     rollout_advantages,
     scale_advantages,
@@ -117,17 +118,7 @@ def minibatch_loss(
             m_value = 0.5 * (returns[..., i, 1] - values[..., i, 1]).square().mean()
             loss = loss + m_policy + cfg.value_coef * m_value - cfg.message_entropy_coef * m_entropy
             info[f"agent{i}_message_entropy"] = m_entropy.item()
-            if cfg.signalling_coef > 0:
-                signalling = signalling_bonus(logits)
-                loss = loss - cfg.signalling_coef * signalling
-                info[f"agent{i}_signalling"] = signalling.item()
-            if cfg.listening_coef > 0:
-                listening = listening_bonus(
-                    torch.stack([o.move_logits for o in mine]),
-                    torch.stack([o.counterfactual_move_logits for o in mine]), active[..., i],
-                )  # fmt: skip
-                loss = loss - cfg.listening_coef * listening
-                info[f"agent{i}_listening"] = listening.item()
+            loss = loss - channel_bonuses(cfg, mine, active[..., i], info, f"agent{i}_")
         total = total + loss
     info["total"] = total.item()
     return total, info

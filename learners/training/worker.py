@@ -42,7 +42,13 @@ from learners.evaluation.metrics import batch_episode_metrics
 from learners.networks.normalization import load_statistics, statistics
 from learners.networks.policy import PolicyOutput, make_policies, set_listening
 from learners.networks.team import TeamCarry, choose_moves, sent_bits, team_step
-from learners.training.config import TrainSpec, abstraction_weight, entropy_weight, learning_rate
+from learners.training.config import (
+    A3CConfig,
+    TrainSpec,
+    abstraction_weight,
+    entropy_weight,
+    learning_rate,
+)
 from learners.training.returns import (
     RunningScale,
     actor_critic_loss,
@@ -251,20 +257,30 @@ def rollout_loss(
             )  # fmt: skip
             loss = loss + message.total(cfg.value_coef, cfg.message_entropy_coef)
             info[f"agent{i}_message_entropy"] = message.entropy.item()
-            if cfg.signalling_coef > 0:
-                signalling = signalling_bonus(stack(steps, "message_logits"))
-                loss = loss - cfg.signalling_coef * signalling
-                info[f"agent{i}_signalling"] = signalling.item()
-            if cfg.listening_coef > 0:
-                listening = listening_bonus(stack(steps, "move_logits"),
-                                            stack(steps, "counterfactual_move_logits"), active[..., i])  # fmt: skip
-                loss = loss - cfg.listening_coef * listening
-                info[f"agent{i}_listening"] = listening.item()
+            loss = loss - channel_bonuses(cfg, steps, active[..., i], info, f"agent{i}_")
         total = total + loss
     info["total"] = total.item()
     info["entropy_coef"] = entropy  # the schedules' values, for TensorBoard
     info["lr"] = learning_rate(cfg, state.progress)
     return total, info
+
+
+def channel_bonuses(
+    cfg: A3CConfig, steps: list[PolicyOutput], active: Tensor, info: dict[str, float], prefix: str
+) -> Tensor:
+    """The weighted signalling and listening bonuses of one agent's steps (0 when both
+    weights are 0), each logged in ``info`` under ``prefix``; shared with PPO's loss."""
+    total = torch.zeros(())
+    if cfg.signalling_coef > 0:
+        signalling = signalling_bonus(stack(steps, "message_logits"))
+        total = total + cfg.signalling_coef * signalling
+        info[f"{prefix}signalling"] = signalling.item()
+    if cfg.listening_coef > 0:
+        listening = listening_bonus(stack(steps, "move_logits"),
+                                    stack(steps, "counterfactual_move_logits"), active)  # fmt: skip
+        total = total + cfg.listening_coef * listening
+        info[f"{prefix}listening"] = listening.item()
+    return total
 
 
 def apply_gradients(local: nn.ModuleList, optimizer: SharedAdam, max_grad_norm: float) -> float:
