@@ -147,9 +147,9 @@ def test_listening_bonus_is_the_distance_to_the_counterfactual_moves():
     logits = torch.tensor([[10.0, -10.0, -10.0, -10.0], [0.0, 0.0, 0.0, 0.0]], requires_grad=True)
     other = torch.tensor([[-10.0, 10.0, -10.0, -10.0], [0.0, 0.0, 0.0, 0.0]], requires_grad=True)
     # row 0: a different move for other messages (distance ~1); row 1: the same policy (0)
-    assert float(listening_bonus(logits, other)) == pytest.approx(0.5, abs=1e-4)
+    assert listening_bonus(logits, other).item() == pytest.approx(0.5, abs=1e-4)
     active = torch.tensor([True, False])
-    assert float(listening_bonus(logits, other, active)) == pytest.approx(1.0, abs=1e-4)
+    assert listening_bonus(logits, other, active).item() == pytest.approx(1.0, abs=1e-4)
     listening_bonus(logits, other).backward()
     assert other.grad is None  # the counterfactual is a target, not trained
     assert logits.grad is not None
