@@ -4,7 +4,7 @@ Each agent owns one ``AgentPolicy`` (independent parameters, as in the paper)::
 
     ObservationBatch ─► perception: GraphEncoder (R-GCN → abstractor → R-GCN → readout,
                         see ``learners.networks.abstractors``) or FlatEncoder (MLP on the tiles)
-                     ─► inputs = readout ⊕ received bits ⊕ position ⊕ arrived flag
+                     ─► inputs = readout ⊕ arrived flag ⊕ received bits ⊕ position
                                  (⊕ agent id ⊕ previous move, when configured;
                                   normalised per feature with ``input_norm``)
                      ├► physical network:      torso ─► GRU ─► 4 move logits, V
@@ -261,8 +261,13 @@ class PolicyOutput:
     message_bits: Tensor | None = None
     """(B, bits) the symbol's bits, 0/1 forward, straight-through backward."""
     counterfactual_move_logits: Tensor | None = None
-    """(B, 4) the move logits with the received messages of other rows of the batch, no
-    gradient (``AgentPolicy.listening``, in training); None otherwise."""
+    """(B, 4) the move logits with the received messages of another row of the same
+    agent (``shuffle_within``), no gradient (``AgentPolicy.listening``, in training with
+    gradients); None otherwise."""
+    listening_move_logits: Tensor | None = None
+    """(B, 4) ``move_logits`` recomputed with the received bits detached, so that the
+    listening bonus trains the receiver and not, through the straight-through bits, the
+    sender; set with ``counterfactual_move_logits``."""
 
 
 class Trunk(nn.Module):
@@ -386,9 +391,10 @@ class AgentPolicy(nn.Module):
         out = PolicyOutput(move_logits, move_value, new_hidden, abstraction_loss)
         if self.config.comm_bits == 0:
             return out
-        counterfactual = None
-        if self.listening and self.training and self.config.has_channel:
-            counterfactual = self.counterfactual_moves(x, readout.shape[-1], states[0], generator)
+        listening: tuple[Tensor | None, Tensor | None] = (None, None)
+        if (self.listening and self.training and self.config.has_channel
+                and torch.is_grad_enabled()):  # fmt: skip
+            listening = self.listening_moves(x, readout.shape[-1], states[0], obs.agent, generator)
         message_logits, message_value = heads[-1]
         if self.training or not self.greedy:
             one_hot = gumbel_softmax_st(message_logits, self.config.message_tau, generator)
@@ -397,29 +403,64 @@ class AgentPolicy(nn.Module):
         return PolicyOutput(
             move_logits, move_value, new_hidden, abstraction_loss, message_logits,
             message_value, one_hot.argmax(-1), symbols_to_bits(one_hot, self.bit_table),
-            counterfactual,
+            *listening,
         )  # fmt: skip
 
-    @torch.no_grad()
-    def counterfactual_moves(
-        self, x: Tensor, readout: int, state: Tensor | None, generator: torch.Generator | None
-    ) -> Tensor:
-        """Move logits from the torso input ``x`` with each row's received bits taken from
-        another row, drawn by a random permutation of the batch. ``x`` may already be
+    def listening_moves(
+        self,
+        x: Tensor,
+        readout: int,
+        state: Tensor | None,
+        agent: Tensor | None,
+        generator: torch.Generator | None,
+    ) -> tuple[Tensor, Tensor]:
+        """The listening bonus's two move policies from the torso input ``x``: the
+        counterfactual (each row's received bits taken from another row of the same
+        agent, ``shuffle_within``; no gradient) and the real moves with the received bits
+        detached (the bonus's gradient then reaches the receiver's network, not the
+        sender's message head through the straight-through bits). ``x`` may already be
         normalised: a per-feature affine map commutes with permuting a column's rows.
-        The received bits sit after the readout and the arrived flag (``_inputs``)."""
+        The received bits sit after the readout and the arrived flag (``_inputs``).
+        ``agent`` (B, n_agents) one-hot groups the rows of a shared policy's team
+        batch; None: every row is the same agent."""
         start = readout + 1
         stop = start + (self.config.n_agents - 1) * self.config.comm_bits
-        order = torch.randperm(x.shape[0], generator=generator)
-        shuffled = x.clone()
-        shuffled[:, start:stop] = x[order, start:stop]
-        heads, _ = self.trunks[0](shuffled, state)
-        return heads[0][0]
+        labels = None if agent is None else agent.argmax(-1)
+        order = shuffle_within(labels, x.shape[0], generator)
+        with torch.no_grad():
+            shuffled = x.clone()
+            shuffled[:, start:stop] = x[order, start:stop]
+            counterfactual = self.trunks[0](shuffled, state)[0][0][0]
+        bits = x[:, start:stop].detach()
+        detached = torch.cat([x[:, :start], bits, x[:, stop:]], dim=-1)
+        return counterfactual, self.trunks[0](detached, state)[0][0][0]
+
+
+def shuffle_within(
+    labels: Tensor | None, rows: int, generator: torch.Generator | None = None
+) -> Tensor:
+    """int64 (rows,) an order in which every row takes another row of its group: a random
+    cycle through each group's rows (``labels`` (rows,), None: one group), so that no
+    row keeps its own and a row alone in its group is the only one kept. Row ``i`` reads
+    row ``order[i]``."""
+    if labels is None:
+        labels = torch.zeros(rows, dtype=torch.int64)
+    if labels.shape != (rows,):
+        raise ValueError(f"expected labels of shape ({rows},), got {tuple(labels.shape)}")
+    order = torch.arange(rows)
+    for label in torch.unique(labels):
+        members = (labels == label).nonzero().squeeze(1)
+        if len(members) < 2:
+            continue
+        cycle = members[torch.randperm(len(members), generator=generator)]
+        order[cycle] = cycle.roll(1)
+    return order
 
 
 def set_listening(policies: nn.Module | Sequence[nn.Module], listening: bool) -> None:
-    """Make every ``AgentPolicy`` in ``policies`` also compute, in training mode, its moves
-    with shuffled received messages (``PolicyOutput.counterfactual_move_logits``)."""
+    """Make every ``AgentPolicy`` in ``policies`` also compute, in training mode with
+    gradients, the listening bonus's move policies (``PolicyOutput.counterfactual_move_logits``
+    and ``listening_move_logits``)."""
     modules = [policies] if isinstance(policies, nn.Module) else list(policies)
     for module in modules:
         for part in module.modules():

@@ -9,6 +9,7 @@ env. It round-trips through plain dicts (``to_dict`` / ``from_dict``) for
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -90,10 +91,14 @@ class A3CConfig:
     listening_coef: float = 0.0
     """Weight of a bonus on how much a receiver's move depends on what it received: the
     total-variation distance between its move policy and the same policy with the
-    received messages of another env copy and agent of the batch (no gradient through
-    that one), over the agents still moving (``returns.listening_bonus``; Eccles et al.
-    2019's positive listening, the message-free policy estimated by shuffling). 0 (the
-    paper) adds nothing and skips the extra forward pass."""
+    messages that the same agent received in another env copy of the forward pass (no
+    gradient through that one), over the agents still moving (``returns.listening_bonus``;
+    Eccles et al. 2019's positive listening, the message-free policy estimated by
+    shuffling). Its gradient trains the receiver only: the received bits are detached
+    for it, so it does not reach the sender's message head. Needs at least 2 env copies
+    a forward pass. Without a channel (0 bits, or one agent) it does nothing, like both
+    other message weights, so one setting can run over a sweep of message lengths. 0
+    (the paper) adds nothing and skips the two extra passes of the move network."""
     value_coef: float = 0.5
     """Weight of both critics' squared-error loss."""
     abstraction_coef: float = 1e-3
@@ -139,10 +144,19 @@ class A3CConfig:
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name}={value!r} is invalid: expected a positive integer")
         for name in ("signalling_coef", "listening_coef"):
-            if not getattr(self, name) >= 0.0:
-                raise ValueError(
-                    f"{name}={getattr(self, name)!r} is invalid: expected a weight ≥ 0"
-                )
+            weight = getattr(self, name)
+            if isinstance(weight, bool) or not (math.isfinite(weight) and weight >= 0.0):
+                raise ValueError(f"{name}={weight!r} is invalid: expected a finite weight ≥ 0")
+        # the listening bonus shuffles received messages between the env copies of one
+        # forward pass: A3C's rollout, or one PPO minibatch (array_split: the smallest)
+        rows = self.envs_per_worker // (self.minibatches if self.algorithm == "ppo" else 1)
+        if self.listening_coef > 0 and rows < 2:
+            raise ValueError(
+                f"listening_coef={self.listening_coef!r} needs at least 2 env copies a "
+                f"forward pass to shuffle messages between, got {rows} (envs_per_worker="
+                f"{self.envs_per_worker}, minibatches={self.minibatches}, algorithm="
+                f"{self.algorithm!r})"
+            )
         for name in ("gamma", "gae_lambda"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(

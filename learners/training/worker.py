@@ -269,14 +269,16 @@ def channel_bonuses(
     cfg: A3CConfig, steps: list[PolicyOutput], active: Tensor, info: dict[str, float], prefix: str
 ) -> Tensor:
     """The weighted signalling and listening bonuses of one agent's steps (0 when both
-    weights are 0), each logged in ``info`` under ``prefix``; shared with PPO's loss."""
+    weights are 0), each logged in ``info`` under ``prefix``; shared with PPO's loss.
+    A policy with a message head but nobody to hear it (one agent) has no listening
+    policies (``AgentPolicy.listening_moves``): its listening bonus is 0."""
     total = torch.zeros(())
     if cfg.signalling_coef > 0:
         signalling = signalling_bonus(stack(steps, "message_logits"))
         total = total + cfg.signalling_coef * signalling
         info[f"{prefix}signalling"] = signalling.item()
-    if cfg.listening_coef > 0:
-        listening = listening_bonus(stack(steps, "move_logits"),
+    if cfg.listening_coef > 0 and steps[0].listening_move_logits is not None:
+        listening = listening_bonus(stack(steps, "listening_move_logits"),
                                     stack(steps, "counterfactual_move_logits"), active)  # fmt: skip
         total = total + cfg.listening_coef * listening
         info[f"{prefix}listening"] = listening.item()

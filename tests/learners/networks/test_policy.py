@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -16,6 +18,7 @@ from learners.networks.policy import (
     sample_moves,
     set_greedy,
     set_listening,
+    shuffle_within,
 )
 
 torch.set_num_threads(1)
@@ -214,15 +217,79 @@ def test_counterfactual_moves_are_the_moves_with_another_rows_messages(observati
     before = int(policy.input_norm.batches)
     with frozen_statistics(policy):
         out = policy(batch, messages=messages, generator=torch.Generator().manual_seed(7))
-        order = torch.randperm(6, generator=torch.Generator().manual_seed(7))
+        order = shuffle_within(None, 6, torch.Generator().manual_seed(7))
         set_listening(policy, False)
+        real = policy(batch, messages=messages).move_logits
         expected = policy(batch, messages=messages[order]).move_logits
     assert int(policy.input_norm.batches) == before
     assert not out.counterfactual_move_logits.requires_grad
     torch.testing.assert_close(out.counterfactual_move_logits, expected)
     assert not torch.allclose(out.counterfactual_move_logits, out.move_logits)
+    torch.testing.assert_close(out.listening_move_logits, real)  # the same values ...
+    assert out.listening_move_logits.requires_grad  # ... and trainable
     set_listening(policy, True)
     policy(batch, messages=messages)
     assert int(policy.input_norm.batches) == before + 1  # one update a forward, not two
+    with torch.no_grad():  # acting without gradients (PPO's rollout, bootstrap values)
+        assert policy(batch, messages=messages).counterfactual_move_logits is None
     policy.eval()
     assert policy(batch, messages=messages).counterfactual_move_logits is None
+
+
+def test_shuffle_within_gives_every_row_another_row_of_its_group():
+    labels = torch.tensor([0, 1, 0, 1, 0, 2, 1, 0])
+    generator = torch.Generator().manual_seed(3)
+    seen = set()
+    for _ in range(50):
+        order = shuffle_within(labels, 8, generator)
+        assert sorted(order.tolist()) == list(range(8))  # a permutation
+        assert torch.equal(labels[order], labels)  # within each group
+        assert order[5] == 5  # alone in its group: kept
+        others = torch.arange(8) != 5
+        assert (order[others] != torch.arange(8)[others]).all()  # nobody else keeps its own
+        seen.add(tuple(order.tolist()))
+    assert len(seen) > 10  # random, not one fixed cycle
+    assert torch.equal(shuffle_within(None, 1), torch.tensor([0]))
+    with pytest.raises(ValueError, match=r"expected labels of shape \(8,\)"):
+        shuffle_within(labels[:3], 8)
+
+
+def test_a_shared_policy_shuffles_messages_within_each_agent(observations):
+    """A shared policy's team batch stacks the agents' rows: a receiver's counterfactual
+    messages come from what the same agent received in another env copy."""
+    torch.manual_seed(0)
+    config = PolicyConfig(**SMALL, comm_bits=3, observe_position=True, encoder="flat",
+                          abstractor="none", n_agents=2, share_parameters=True)  # fmt: skip
+    policy = AgentPolicy(config)
+    set_listening(policy, True)
+    batch = observation_tensors([observations["robot_1"]] * 8, size=(9, 9))
+    agent = torch.zeros(8, 2)
+    agent[:4, 0] = agent[4:, 1] = 1.0
+    batch = dataclasses.replace(batch, agent=agent)
+    messages = torch.randint(0, 2, (8, 3)).float()
+    out = policy(batch, messages=messages, generator=torch.Generator().manual_seed(1))
+    order = shuffle_within(agent.argmax(-1), 8, torch.Generator().manual_seed(1))
+    assert (order[:4] < 4).all() and (order[4:] >= 4).all()
+    set_listening(policy, False)
+    expected = policy(batch, messages=messages[order]).move_logits
+    torch.testing.assert_close(out.counterfactual_move_logits, expected)
+
+
+def test_the_listening_policy_does_not_train_the_sender(observations):
+    """The received bits are the sender's straight-through output: the move policy's
+    gradient reaches them (the sender learns from the receiver's loss), the listening
+    bonus's policy's does not."""
+    config = PolicyConfig(**SMALL, comm_bits=3, observe_position=True, abstractor="none")
+    policy = AgentPolicy(config)
+    set_listening(policy, True)
+    batch = observation_tensors([observations["robot_1"]] * 4, size=(9, 9))
+    messages = torch.randint(0, 2, (4, 3)).float().requires_grad_()
+    out = policy(batch, messages=messages, generator=torch.Generator().manual_seed(0))
+    (grad,) = torch.autograd.grad(out.move_logits.sum(), messages, retain_graph=True)
+    assert grad.abs().sum() > 0
+    listening = out.listening_move_logits.sum()
+    (none,) = torch.autograd.grad(listening, messages, allow_unused=True, retain_graph=True)
+    assert none is None or not none.any()
+    torso = list(policy.trunks[0].torso.parameters())  # the receiver's move network
+    grads = torch.autograd.grad(listening, torso, allow_unused=True)
+    assert all(g is not None and g.any() for g in grads)

@@ -101,11 +101,47 @@ def test_spec_round_trips_and_keeps_policy_in_step_with_the_env():
         ("entropy_coef_end", -0.1),
         ("signalling_coef", -0.01),
         ("listening_coef", -0.5),
+        ("listening_coef", float("inf")),
+        ("listening_coef", float("nan")),
     ],  # fmt: skip
 )
 def test_hyperparameters_are_checked(field, value):
     with pytest.raises(ValueError, match=field):
         A3CConfig(**{field: value})
+
+
+@pytest.mark.parametrize(
+    ("values", "message"),
+    [
+        ({"envs_per_worker": 1}, "at least 2 env copies a forward pass"),
+        ({"envs_per_worker": 6, "algorithm": "ppo", "minibatches": 4}, "got 1"),
+    ],
+)
+def test_the_listening_bonus_needs_two_copies_a_forward_pass(values, message):
+    with pytest.raises(ValueError, match=message):
+        A3CConfig(listening_coef=0.1, **values)
+    A3CConfig(**values)  # without the bonus the same setting is valid
+
+
+def test_the_channel_bonuses_do_nothing_without_a_channel():
+    """One agent with message bits has a message head but nobody to hear it: the
+    listening bonus has no policies to compare and adds nothing (it crashed before)."""
+    import torch
+
+    from learners.training.worker import collect, rollout_loss, start_worker
+
+    def spec(coef: float) -> TrainSpec:
+        return TrainSpec.build(NavConfig(size=7, max_steps=20, comm_bits=3, n_agents=1),
+                               {**TINY_POLICY, "abstractor": "none"},
+                               {"envs_per_worker": 2, "t_max": 4, "listening_coef": coef})  # fmt: skip
+
+    env, local, state = start_worker(spec(0.5), 0)
+    with torch.enable_grad():
+        rollout = collect(local, env, state, 4)
+        with_bonus, info = rollout_loss(local, rollout, state, spec(0.5))
+        without, _ = rollout_loss(local, rollout, state, spec(0.0))
+    assert "agent0_listening" not in info
+    assert with_bonus.item() == pytest.approx(without.item(), abs=1e-6)
 
 
 def test_schedules_follow_the_nearer_end_of_the_budget():
@@ -172,7 +208,8 @@ def test_the_signalling_and_listening_bonuses_reach_the_loss(algorithm, bonus_na
 
     plain, bonus = spec(0.0), spec(0.3)
     env, local, state = start_worker(bonus, 0)
-    with torch.no_grad():
+    # with gradients, as in training: the listening policies are computed only then
+    with torch.enable_grad():
         rollout = collect(local, env, state, 4)
         if algorithm == "a3c":
             without, _ = rollout_loss(local, rollout, state, plain)
@@ -185,7 +222,7 @@ def test_the_signalling_and_listening_bonuses_reach_the_loss(algorithm, bonus_na
             with_bonus, info = minibatch_loss(local, rollout, copies, targets, bonus, 0.0)
     bonuses = [info[f"agent{i}_{bonus_name}"] for i in range(2)]
     assert all(b > 0 for b in bonuses)  # untrained heads already depend a little on both
-    assert float(with_bonus - without) == pytest.approx(-0.3 * sum(bonuses), abs=1e-5)
+    assert (with_bonus - without).item() == pytest.approx(-0.3 * sum(bonuses), abs=1e-5)
 
 
 @pytest.mark.parametrize("algorithm", ["a3c", "ppo"])
