@@ -123,7 +123,7 @@ def test_the_listening_bonus_needs_two_copies_a_forward_pass(values, message):
     A3CConfig(**values)  # without the bonus the same setting is valid
 
 
-def test_the_channel_bonuses_do_nothing_without_a_channel():
+def test_the_listening_bonus_does_nothing_without_a_receiver():
     """One agent with message bits has a message head but nobody to hear it: the
     listening bonus has no policies to compare and adds nothing (it crashed before)."""
     import torch
