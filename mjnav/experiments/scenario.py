@@ -30,7 +30,8 @@ The paper's figures add three tables:
 - ``[analysis]``: the channel and abstraction probes on every trained policy;
 - ``[[claim]]``: a claim of the paper as comparisons (``compare = ["mlp > none"]``) of
   one metric on an evaluation or on the training curves, decided in the report's
-  "Claims" section (``mjnav.experiments.verdicts``).
+  "Claims" section (``mjnav.experiments.verdicts``); ``paper = false`` marks a
+  comparison the paper does not make (its own table in the report);
 
 A scenario can also evaluate policies it does not train: ``[scenario] train_from`` names
 another run for all its variants (Fig. 3 on Fig. 2's policies), a variant's ``policies``
@@ -179,11 +180,11 @@ CLAIM_OPERATORS = (">", "<")
 @dataclass(frozen=True)
 class ClaimSpec:
     """``[[claim]]``: one claim of the paper, decided in the report
-    (``mjnav.experiments.claims``)."""
+    (``mjnav.experiments.verdicts``)."""
 
     name: str
     text: str = ""
-    """The paper's words."""
+    """The paper's words (for a claim with ``paper = false``, what it compares and why)."""
     compare: tuple[str, ...] = ()
     """Comparisons that must all hold, each ``"a > b"`` or ``"a < b"``: variant a's
     ``metric`` above (below) variant b's; a baseline is ``baseline-<name>``."""
@@ -192,6 +193,10 @@ class ClaimSpec:
     """The evaluation compared (its per-episode values, bootstrapped over seeds and
     episodes); empty: the training curve, each seed's mean over its periodic
     evaluations (bootstrapped over seeds)."""
+    paper: bool = True
+    """False: a comparison the paper does not make (e.g. its claim measured in SPL where
+    reward sits at its ceiling), decided the same way and reported apart from the
+    paper's claims."""
 
     def comparisons(self) -> list[tuple[str, str, str]]:
         """(a, operator, b) of every entry of ``compare``."""

@@ -180,8 +180,26 @@ def claims_section(meta: dict[str, Any], curves: dict, evals: dict, complete: in
     if complete < planned:
         lines += [f"**Provisional:** {complete} of {planned} planned seeds are complete for "
                   "every variant.", ""]  # fmt: skip
-    lines += ["| claim | on | comparison | seeds | a − b [95% CI] | seeds agreeing | comparison "
-              "| verdict |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    paper = [c for c in claims if c.get("paper", True)]
+    further = [c for c in claims if not c.get("paper", True)]
+    if paper:
+        lines += _claims_table(paper, curves, evals)
+        texts = [f"- **{c['name']}**: {c['text']}" for c in paper if c.get("text")]
+        if texts:
+            lines += ["The claims, in the paper's words:", "", *texts, ""]
+    if further:
+        lines += ["### Further comparisons (not claims of the paper)", "",
+                  "Decided the same way; the paper makes none of them.", ""]  # fmt: skip
+        lines += _claims_table(further, curves, evals)
+        texts = [f"- **{c['name']}**: {c['text']}" for c in further if c.get("text")]
+        if texts:
+            lines += ["What each compares:", "", *texts, ""]
+    return lines
+
+
+def _claims_table(claims: list[dict[str, Any]], curves: dict, evals: dict) -> list[str]:
+    lines = ["| claim | on | comparison | seeds | a − b [95% CI] | seeds agreeing | comparison "
+             "| verdict |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for claim in claims:
         comparisons = decide(claim, curves, evals)
         verdict = claim_verdict(comparisons)
@@ -196,9 +214,6 @@ def claims_section(meta: dict[str, Any], curves: dict, evals: dict, complete: in
                      f"**{verdict}**" if k == 0 else ""]  # fmt: skip
             lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
-    texts = [f"- **{c['name']}**: {c['text']}" for c in claims if c.get("text")]
-    if texts:
-        lines += ["The claims, in the paper's words:", "", *texts, ""]
     return lines
 
 

@@ -452,7 +452,15 @@ def test_the_8m_figures_change_only_the_budget_of_their_2m_figures():
     for name in ("paper_fig2_abstraction", "paper_fig4_relations", "paper_fig5_comm"):
         short, long = load_scenario(name), load_scenario(f"{name}_8m")
         assert long.train == {**short.train, "total_steps": 8_000_000, "eval_every": 500_000}
-        assert (long.env, long.policy, long.claims) == (short.env, short.policy, short.claims)
+        assert (long.env, long.policy) == (short.env, short.policy)
+        # The paper's claims are the 2M figure's; the 8M figure adds each held-out claim
+        # in SPL, apart from them (reward sits near its ceiling at 8M).
+        assert tuple(c for c in long.claims if c.paper) == short.claims
+        added = [c for c in long.claims if not c.paper]
+        assert added and all(c.metric == "spl" and c.eval for c in added)
+        held_out = {c.name: c for c in short.claims if c.eval}
+        for c in added:
+            assert c.compare == held_out[c.name.removesuffix("_spl")].compare
         assert [v.name for v in long.variants] == [v.name for v in short.variants]
         assert long.evals == short.evals and long.analysis == short.analysis
     fig4 = load_scenario("paper_fig4_relations_8m")
@@ -460,6 +468,9 @@ def test_the_8m_figures_change_only_the_budget_of_their_2m_figures():
     fig3 = load_scenario("paper_fig3_generalization_8m")
     assert fig3.header.train_from == "paper_fig2_abstraction_8m"
     assert fig3.evals == load_scenario("paper_fig3_generalization").evals
+    paper = tuple(c for c in fig3.claims if c.paper)
+    assert paper == load_scenario("paper_fig3_generalization").claims
+    assert [c.metric for c in fig3.claims if not c.paper] == ["spl"]
 
 
 def test_a_reused_run_with_other_settings_is_refused(tiny_run, tmp_path, capsys):

@@ -69,6 +69,25 @@ def test_claims_on_an_evaluation_and_on_curves():
     assert claims_section({}, curves, evals, 0) == []
 
 
+def test_comparisons_the_paper_does_not_make_are_reported_apart():
+    evals = {"d": evaluation({"mlp": [1.5, 1.6, 1.55], "none": [1.0, 1.1, 1.05]})}
+    claims = [
+        {"name": "paper_claim", "eval": "d", "metric": "reward", "compare": ["mlp > none"],
+         "text": "MLP above none."},
+        {"name": "in_spl", "eval": "d", "metric": "reward", "compare": ["none > mlp"],
+         "text": "The same the other way.", "paper": False},
+    ]  # fmt: skip
+    text = "\n".join(claims_section({"claims": claims, "seeds_planned": [0, 1, 2]}, {},
+                                    evals, complete=3))  # fmt: skip
+    paper, further = text.split("### Further comparisons (not claims of the paper)")
+    assert "**paper_claim**" in paper and "**supported**" in paper and "in_spl" not in paper
+    assert "- **paper_claim**: MLP above none." in paper
+    assert "**in_spl**" in further and "**contradicted**" in further
+    assert "paper_claim" not in further and "- **in_spl**: The same the other way." in further
+    only = claims_section({"claims": claims[1:], "seeds_planned": [0, 1, 2]}, {}, evals, 3)
+    assert "in the paper's words" not in "\n".join(only) and "**in_spl**" in "\n".join(only)
+
+
 def test_the_seeds_table_says_what_is_complete(tmp_path):
     meta = {"variants": ["a", "b"], "seeds_planned": [0, 1], "evals": ["d"],
             "total_steps": {"a": 1000, "b": 1000}}  # fmt: skip
