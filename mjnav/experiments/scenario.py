@@ -31,7 +31,7 @@ The paper's figures add three tables:
 - ``[[claim]]``: a claim of the paper as comparisons (``compare = ["mlp > none"]``) of
   one metric on an evaluation or on the training curves, decided in the report's
   "Claims" section (``mjnav.experiments.verdicts``); ``paper = false`` marks a
-  comparison the paper does not make (its own table in the report);
+  comparison the paper does not make (its own table in the report).
 
 A scenario can also evaluate policies it does not train: ``[scenario] train_from`` names
 another run for all its variants (Fig. 3 on Fig. 2's policies), a variant's ``policies``

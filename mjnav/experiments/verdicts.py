@@ -1,7 +1,9 @@
 """The report's verdict on each of the paper's claims, and which seeds are complete.
 
 A claim (``[[claim]]`` of a scenario, ``mjnav.experiments.scenario.ClaimSpec``) is a list
-of comparisons ``a > b`` or ``a < b`` of one metric.
+of comparisons ``a > b`` or ``a < b`` of one metric. A claim with ``paper = false`` (a
+comparison the paper does not make) is decided the same way and printed in its own
+table, "Further comparisons (not claims of the paper)".
 
 **On an evaluation.** The difference of means over seeds and episodes is bootstrapped
 over both, paired by seed slot and episode

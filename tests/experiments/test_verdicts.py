@@ -74,18 +74,18 @@ def test_comparisons_the_paper_does_not_make_are_reported_apart():
     claims = [
         {"name": "paper_claim", "eval": "d", "metric": "reward", "compare": ["mlp > none"],
          "text": "MLP above none."},
-        {"name": "in_spl", "eval": "d", "metric": "reward", "compare": ["none > mlp"],
+        {"name": "reversed", "eval": "d", "metric": "reward", "compare": ["none > mlp"],
          "text": "The same the other way.", "paper": False},
     ]  # fmt: skip
     text = "\n".join(claims_section({"claims": claims, "seeds_planned": [0, 1, 2]}, {},
                                     evals, complete=3))  # fmt: skip
     paper, further = text.split("### Further comparisons (not claims of the paper)")
-    assert "**paper_claim**" in paper and "**supported**" in paper and "in_spl" not in paper
+    assert "**paper_claim**" in paper and "**supported**" in paper and "reversed" not in paper
     assert "- **paper_claim**: MLP above none." in paper
-    assert "**in_spl**" in further and "**contradicted**" in further
-    assert "paper_claim" not in further and "- **in_spl**: The same the other way." in further
+    assert "**reversed**" in further and "**contradicted**" in further
+    assert "paper_claim" not in further and "- **reversed**: The same the other way." in further
     only = claims_section({"claims": claims[1:], "seeds_planned": [0, 1, 2]}, {}, evals, 3)
-    assert "in the paper's words" not in "\n".join(only) and "**in_spl**" in "\n".join(only)
+    assert "in the paper's words" not in "\n".join(only) and "**reversed**" in "\n".join(only)
 
 
 def test_the_seeds_table_says_what_is_complete(tmp_path):
