@@ -182,20 +182,20 @@ def claims_section(meta: dict[str, Any], curves: dict, evals: dict, complete: in
     if complete < planned:
         lines += [f"**Provisional:** {complete} of {planned} planned seeds are complete for "
                   "every variant.", ""]  # fmt: skip
-    paper = [c for c in claims if c.get("paper", True)]
-    further = [c for c in claims if not c.get("paper", True)]
-    if paper:
-        lines += _claims_table(paper, curves, evals)
-        texts = [f"- **{c['name']}**: {c['text']}" for c in paper if c.get("text")]
+    groups = (
+        (True, [], "The claims, in the paper's words:"),
+        (False, ["### Further comparisons (not claims of the paper)", "",
+                 "Decided the same way; the paper makes none of them.", ""],
+         "What each compares:"),
+    )  # fmt: skip
+    for of_paper, heading, words in groups:
+        group = [c for c in claims if c.get("paper", True) == of_paper]
+        if not group:
+            continue
+        lines += heading + _claims_table(group, curves, evals)
+        texts = [f"- **{c['name']}**: {c['text']}" for c in group if c.get("text")]
         if texts:
-            lines += ["The claims, in the paper's words:", "", *texts, ""]
-    if further:
-        lines += ["### Further comparisons (not claims of the paper)", "",
-                  "Decided the same way; the paper makes none of them.", ""]  # fmt: skip
-        lines += _claims_table(further, curves, evals)
-        texts = [f"- **{c['name']}**: {c['text']}" for c in further if c.get("text")]
-        if texts:
-            lines += ["What each compares:", "", *texts, ""]
+            lines += [words, "", *texts, ""]
     return lines
 
 

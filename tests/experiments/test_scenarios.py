@@ -448,7 +448,7 @@ def test_extends_chains_resolve_paths_beside_the_file_and_replace_entries_by_nam
         load_scenario(sub / "last.toml", overrides=["scenario.extends='tiny'"])
 
 
-def test_the_8m_figures_change_only_the_budget_of_their_2m_figures():
+def test_the_8m_figures_change_only_the_budget_of_their_2m_figures_and_add_spl_comparisons():
     for name in ("paper_fig2_abstraction", "paper_fig4_relations", "paper_fig5_comm"):
         short, long = load_scenario(name), load_scenario(f"{name}_8m")
         assert long.train == {**short.train, "total_steps": 8_000_000, "eval_every": 500_000}
