@@ -12,9 +12,9 @@ chunks of ``chunk`` copies to bound memory.
 Two test-time interventions on the channel measure what the messages are worth
 (``channel``): ``zero`` replaces every received message with all-zero bits (what a
 receiver reads on an episode's first step), ``shuffle`` gives each copy, at every step,
-the messages received at that step in another episode of the chunk (a random
-permutation of the copies still playing, drawn from ``rng``): messages with the
-channel's own statistics, carrying nothing about this episode. A ``recorder`` sees
+the messages received at that step in another episode (``ChannelIntervention``):
+messages with the channel's own statistics, carrying nothing about this episode, and
+never the copy's own. A ``recorder`` sees
 every decision step (``StepRecord``); ``learners.evaluation.probes`` builds the channel's
 mutual information and the abstraction statistics on it.
 """
@@ -66,15 +66,90 @@ def check_channel(channel: str) -> None:
         raise ValueError(f"channel={channel!r} is invalid: expected one of {CHANNEL_INTERVENTIONS}")
 
 
-def intervene(obs: BatchObs, channel: str, rng: np.random.Generator | None) -> BatchObs:
-    """``obs`` with its received messages zeroed or shuffled across copies (see above)."""
-    if channel == "intact" or obs.messages is None:
-        return obs
-    if channel == "zero":
-        return dataclasses.replace(obs, messages=np.zeros_like(obs.messages))
-    if rng is None:
-        raise ValueError("channel='shuffle' needs a numpy Generator (rng)")
-    return dataclasses.replace(obs, messages=obs.messages[rng.permutation(len(obs.messages))])
+def derangement(rows: int, rng: np.random.Generator) -> np.ndarray:
+    """int (rows,) a random cycle through ``rows`` ≥ 2 rows: row ``i`` reads row
+    ``order[i]``, and no row reads its own."""
+    if rows < 2:
+        raise ValueError(f"rows={rows!r} is invalid: a derangement needs at least 2 rows")
+    cycle = rng.permutation(rows)
+    order = np.empty(rows, np.int64)
+    order[cycle] = np.roll(cycle, 1)
+    return order
+
+
+class ChannelIntervention:
+    """The test-time intervention on the received messages of one evaluation
+    (``CHANNEL_INTERVENTIONS``; module docstring).
+
+    ``shuffle``: at each step the copies still playing read each other's messages along
+    a random cycle (``derangement``, drawn from ``rng``), so none reads its own. A copy
+    playing alone (the slowest episode of a chunk, once the others have ended) reads the
+    messages that a random other episode received at the same step, from this
+    evaluation's earlier chunks, or at any step when no other episode reached it; with
+    no other episode's messages yet (a chunk of one episode, first), the all-zero bits
+    of an episode's first step. Step 0's messages (the env's all-zero start) are never
+    drawn from. One object serves all the chunks of an evaluation, in order.
+    """
+
+    def __init__(self, channel: str, rng: np.random.Generator | None = None) -> None:
+        check_channel(channel)
+        if channel == "shuffle" and rng is None:
+            raise ValueError("channel='shuffle' needs a numpy Generator (rng)")
+        self.channel = channel
+        self.rng = rng
+        self._by_step: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
+        """step -> [(episode ids, their received messages)] kept for lone copies."""
+        self._everything: tuple[np.ndarray, np.ndarray] | None = None
+
+    def __call__(self, obs: BatchObs, episodes: np.ndarray, steps: np.ndarray) -> BatchObs:
+        """``obs`` of the copies playing episodes ``episodes`` (ids, e.g. their seeds),
+        ``steps`` decision steps into them, with the intervention applied."""
+        if self.channel == "intact" or obs.messages is None:
+            return obs
+        if self.channel == "zero":
+            return dataclasses.replace(obs, messages=np.zeros_like(obs.messages))
+        assert self.rng is not None
+        received = obs.messages
+        out = received.copy()
+        for step in np.unique(steps):
+            rows = np.flatnonzero(steps == step)
+            if len(rows) >= 2:
+                out[rows] = received[rows[derangement(len(rows), self.rng)]]
+                if step > 0:
+                    self._keep(int(step), episodes[rows], received[rows])
+            else:
+                out[rows[0]] = self._other(int(step), int(episodes[rows[0]]), received[rows[0]])
+        return dataclasses.replace(obs, messages=out)
+
+    def _keep(self, step: int, episodes: np.ndarray, messages: np.ndarray) -> None:
+        self._by_step.setdefault(step, []).append((episodes.copy(), messages.copy()))
+        self._everything = None
+
+    def _other(self, step: int, episode: int, own: np.ndarray) -> np.ndarray:
+        """Another episode's messages for a copy playing alone (class docstring)."""
+        assert self.rng is not None
+        if step == 0:
+            return own  # the all-zero start, the same in every episode
+        for ids, messages in (self._same_step(step), self._any_step()):
+            others = np.flatnonzero(ids != episode)
+            if len(others):
+                return messages[others[self.rng.integers(len(others))]]
+        return np.zeros_like(own)
+
+    def _same_step(self, step: int) -> tuple[np.ndarray, np.ndarray]:
+        kept = self._by_step.get(step, [])
+        if not kept:
+            return np.zeros(0, np.int64), np.zeros((0,), np.uint8)
+        return np.concatenate([k[0] for k in kept]), np.concatenate([k[1] for k in kept])
+
+    def _any_step(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._everything is None:
+            kept = [k for step in sorted(self._by_step) for k in self._by_step[step]]
+            if not kept:
+                return np.zeros(0, np.int64), np.zeros((0,), np.uint8)
+            self._everything = (np.concatenate([k[0] for k in kept]),
+                                np.concatenate([k[1] for k in kept]))  # fmt: skip
+        return self._everything
 
 
 @torch.no_grad()
@@ -84,17 +159,16 @@ def play_chunk(
     seeds: Sequence[int],
     greedy: bool,
     generator: torch.Generator | None,
-    channel: str = "intact",
-    rng: np.random.Generator | None = None,
+    intervention: ChannelIntervention | None = None,
     recorder: Callable[[StepRecord], None] | None = None,
 ) -> list[dict[str, float]]:
     """One episode per seed, all at once; per-episode metrics as in ``learners.evaluation.evaluate``.
 
     ``greedy`` takes the most likely moves, message symbols and abstractions; otherwise
     all three are sampled, as in training (``learners.networks.policy.set_greedy``).
-    ``channel`` and ``rng``: the intervention on received messages (module docstring).
+    ``intervention``: what is done to the received messages (None: nothing).
     """
-    check_channel(channel)
+    altered = intervention is not None and intervention.channel != "intact"
     set_greedy(policies, greedy)
     world = BatchGridWorld(config, len(seeds))
     obs = world.reset(list(seeds))
@@ -113,8 +187,9 @@ def play_chunk(
         index = torch.from_numpy(live)
         carry = team.take(index)
         seen = obs.take(live)
-        if channel != "intact":
-            seen = intervene(seen, channel, rng)
+        if altered:
+            assert intervention is not None
+            seen = intervention(seen, np.asarray(seeds)[live], world.steps[live])
             carry.sent = None  # the policies read the altered messages as they are
         outputs = carry.act(policies, seen, config.size, generator)
         moves[:] = 0
@@ -154,19 +229,21 @@ def evaluate_batch(
 ) -> dict[str, Estimate]:
     """Estimates of every metric in ``METRICS`` over ``episodes`` seeded grid episodes.
 
-    ``channel``, ``rng`` and ``recorder`` as in ``play_chunk``; a shuffle draws its
-    permutations from ``rng`` (a fresh ``numpy.random.default_rng(seed)`` when None).
+    ``channel`` (``CHANNEL_INTERVENTIONS``) and ``rng``: the intervention on received
+    messages (``ChannelIntervention``); a shuffle draws from ``rng`` (a fresh
+    ``numpy.random.default_rng(seed)`` when None). ``recorder`` as in ``play_chunk``.
     """
     if episodes < 1:
         raise ValueError(f"episodes must be at least 1, got {episodes}")
     check_channel(channel)
     if channel == "shuffle" and rng is None:
         rng = np.random.default_rng(seed)
+    intervention = ChannelIntervention(channel, rng)
     for p in policies:
         p.eval()
     rows: list[dict[str, float]] = []
     for start in range(0, episodes, chunk):
         seeds = range(seed + start, seed + min(start + chunk, episodes))
-        rows += play_chunk(policies, config, list(seeds), greedy, generator, channel, rng,
+        rows += play_chunk(policies, config, list(seeds), greedy, generator, intervention,
                            recorder)  # fmt: skip
     return {m: estimate(r[m] for r in rows) for m in METRICS}

@@ -11,7 +11,8 @@ Each replicate:
 - takes the mean over the drawn slots of the mean over the drawn episodes.
 
 Two variants are compared on the same draws:
-- the same seed slots (the k-th seed of each variant, exchangeable);
+- the same seed slots (slot k of each side: the caller pairs them, e.g. seed s beside
+  seed s in ``mjnav.experiments.verdicts``);
 - the same episode indices (episode k is the same maze for every variant, so the
   comparison is paired over mazes).
 
@@ -69,7 +70,6 @@ def _replicates(
     slots = len(a)
     if b is not None and len(b) != slots:
         raise ValueError(f"paired bootstrap needs as many seeds on both sides: {slots} vs {len(b)}")
-    episodes = [x.size for x in a]
     if b is not None:
         for k, (x, y) in enumerate(zip(a, b, strict=True)):
             if x.size != y.size:
@@ -77,15 +77,19 @@ def _replicates(
                     f"seed slot {k}: {x.size} vs {y.size} episodes; paired episodes need the "
                     "same evaluation on both sides"
                 )
-    out = np.empty(draws)
+    values = a if b is None else [x - y for x, y in zip(a, b, strict=True)]
+    # One seed slot at a time: every (replicate, position) that drew slot k redraws k's
+    # episodes, in blocks that keep the index matrix to about 2M entries.
     chosen = rng.integers(0, slots, size=(draws, slots))
-    for d in range(draws):
-        total = 0.0
-        for k in chosen[d]:
-            pick = rng.integers(0, episodes[k], size=episodes[k])
-            total += a[k][pick].mean() - (0.0 if b is None else b[k][pick].mean())
-        out[d] = total / slots
-    return out
+    total = np.zeros(draws)
+    for k, v in enumerate(values):
+        rows = np.nonzero(chosen == k)[0]
+        block = max(1, 2_000_000 // v.size)
+        for start in range(0, rows.size, block):
+            r = rows[start : start + block]
+            picks = rng.integers(0, v.size, size=(r.size, v.size))
+            np.add.at(total, r, v[picks].mean(axis=1))
+    return total / slots
 
 
 def _mean_of_means(seeds: list[np.ndarray]) -> float:
@@ -106,12 +110,10 @@ def bootstrap_difference(
     """mean(a) − mean(b), both means over seeds of means over episodes, with the 95%
     interval of the paired two-level bootstrap (module docstring).
 
-    Seed slots are paired in order and episodes by index. When the two sides have different
-    numbers of seeds, the first min(S_a, S_b) seeds of each are used.
+    Seed slots are paired in order (the caller pairs them) and episodes by index; both
+    sides need as many slots.
     """
     sa, sb = _as_matrix(a, "bootstrap_difference"), _as_matrix(b, "bootstrap_difference")
-    slots = min(len(sa), len(sb))
-    sa, sb = sa[:slots], sb[:slots]
     reps = _replicates(sa, sb, draws, rng)
     low, high = np.percentile(reps, [2.5, 97.5])
     return Interval(_mean_of_means(sa) - _mean_of_means(sb), float(low), float(high))
@@ -123,10 +125,11 @@ def bootstrap_seed_difference(
     """mean(a) − mean(b) of one number per seed (e.g. a learning curve's mean), redrawing
     seed slots jointly; the interval is the 2.5th–97.5th percentile."""
     x, y = np.asarray(a, np.float64), np.asarray(b, np.float64)
-    slots = min(x.size, y.size)
-    if slots == 0:
+    slots = x.size
+    if slots == 0 or y.size == 0:
         raise ValueError("bootstrap_seed_difference: no seeds")
-    x, y = x[:slots], y[:slots]
+    if y.size != slots:
+        raise ValueError(f"paired bootstrap needs as many seeds on both sides: {slots} vs {y.size}")
     chosen = rng.integers(0, slots, size=(draws, slots))
     reps = x[chosen].mean(1) - y[chosen].mean(1)
     low, high = np.percentile(reps, [2.5, 97.5])

@@ -27,7 +27,7 @@ import numpy as np
 
 from learners.evaluation.stats import bootstrap_difference
 from mjnav.experiments.report import first_meta
-from mjnav.experiments.verdicts import CLAIM_SEED, episode_values
+from mjnav.experiments.verdicts import DRAWS, comparison_rng, episode_values, paired
 
 DROP_METRICS = ("team_success", "reward", "spl")
 
@@ -50,9 +50,10 @@ def _setting(meta: dict[str, Any]) -> tuple:
 
 
 def common_episodes(a: list[np.ndarray], b: list[np.ndarray]) -> tuple[list, list]:
-    """Each seed slot cut to the episodes both sides played (the first ones)."""
-    n = [min(x.size, y.size) for x, y in zip(a, b, strict=False)]
-    return [x[:k] for x, k in zip(a, n, strict=False)], [y[:k] for y, k in zip(b, n, strict=False)]
+    """Each seed's pair (``paired``: the same seed on both sides) cut to the episodes both
+    sides played (the first ones)."""
+    n = [min(x.size, y.size) for x, y in zip(a, b, strict=True)]
+    return [x[:k] for x, k in zip(a, n, strict=True)], [y[:k] for y, k in zip(b, n, strict=True)]
 
 
 def channel_section(evals: dict, probes: dict) -> list[str]:
@@ -64,7 +65,6 @@ def channel_section(evals: dict, probes: dict) -> list[str]:
     altered = {
         n: pv for n, pv in evals.items() if first_meta(pv).get("channel", "intact") != "intact"
     }
-    rng = np.random.default_rng(CLAIM_SEED)
     rows = []
     for name, per_variant in altered.items():
         setting = _setting(first_meta(per_variant))
@@ -78,16 +78,17 @@ def channel_section(evals: dict, probes: dict) -> list[str]:
                 continue
             cells = []
             for m in DROP_METRICS:
-                a, b = episode_values(reference, m), episode_values(per_seed, m)
-                if not a or not b:
+                a, b = paired(variant, episode_values(reference, m),
+                              variant, episode_values(per_seed, m))  # fmt: skip
+                if not a:
                     cells.append("–")
                     continue
                 a, b = common_episodes(a, b)
                 mean_b = float(np.mean([x.mean() for x in b]))
-                drop = bootstrap_difference(a, b, rng)
+                drop = bootstrap_difference(a, b, comparison_rng(variant, base, name, m), DRAWS)
                 cells.append(f"{mean_b:.3f} (drop {drop})")
             rows.append(f"| {variant} | {how} (`{name}` vs `{base}`) | "
-                        f"{min(len(reference), len(per_seed))} | " + " | ".join(cells) + " |")  # fmt: skip
+                        f"{len(set(reference) & set(per_seed))} | " + " | ".join(cells) + " |")  # fmt: skip
     if rows:
         lines += ["## Is the channel used?", "",
                   "Received messages replaced at test time: `zero` (all-zero bits), `shuffle` "

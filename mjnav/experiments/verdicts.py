@@ -6,8 +6,9 @@ comparison the paper does not make) is decided the same way and printed in its o
 table, "Further comparisons (not claims of the paper)".
 
 **On an evaluation.** The difference of means over seeds and episodes is bootstrapped
-over both, paired by seed slot and episode
-(``learners.evaluation.stats.bootstrap_difference``).
+over both, paired by seed and episode (maze)
+(``learners.evaluation.stats.bootstrap_difference``): seed s of one variant is set beside
+seed s of the other (they trained on the same mazes), on the seeds both have.
 
 **On the training curve.** Each seed's figure is the mean of its periodic evaluations
 (the area under its curve, divided by its length), over the evaluation steps that every
@@ -27,27 +28,44 @@ The claim is:
 - **not decided** otherwise.
 
 A verdict drawn before every planned seed is complete says so ("provisional").
+
+Each comparison draws its ``DRAWS`` resamples from a generator of its own, seeded by
+``CLAIM_SEED`` and what it compares (``comparison_rng``): its interval depends on its data
+alone, not on the comparisons before it.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
 from learners.evaluation.stats import Interval, bootstrap_difference, bootstrap_seed_difference
 from mjnav.experiments.scenario import ClaimSpec, beside
 
+T = TypeVar("T")
+
 MIN_SEEDS = 2
 """Seeds a comparison needs before its interval can decide it: one training run says
 nothing about the spread between runs, which is most of the uncertainty."""
 
 CLAIM_SEED = 20_240_613
-"""Seed of the bootstrap's generator: a report reads the same intervals every time."""
+"""Seed of the bootstrap's generators: a report reads the same intervals every time."""
+
+DRAWS = 10_000
+"""Bootstrap resamples of a comparison: with 10,000 the ends of a 95% interval move by
+about ±0.0002 from one generator to another on these figures' data."""
+
+
+def comparison_rng(*key: str) -> np.random.Generator:
+    """The generator of one comparison, seeded by ``CLAIM_SEED`` and ``key`` (its variants,
+    metric and source): the same interval whatever else the report decides."""
+    return np.random.default_rng([CLAIM_SEED, zlib.crc32("\x1f".join(key).encode())])
 
 
 @dataclass(frozen=True)
@@ -86,29 +104,45 @@ def claim_verdict(comparisons: list[Comparison]) -> str:
     return "not decided"
 
 
-def episode_values(per_seed: dict[int, dict[str, Any]], metric: str) -> list[np.ndarray]:
-    """Per seed (in seed order) the per-episode values of ``metric`` in an evaluation."""
-    out = []
+def episode_values(per_seed: dict[int, dict[str, Any]], metric: str) -> dict[int, np.ndarray]:
+    """Seed → the per-episode values of ``metric`` in an evaluation (seeds with data)."""
+    out = {}
     for seed in sorted(per_seed):
         values = per_seed[seed]["metrics"].get(metric, {}).get("values")
         if values:
-            out.append(np.asarray(values, dtype=np.float64))
+            out[seed] = np.asarray(values, dtype=np.float64)
     return out
 
 
 def curve_means(
     per_seed: dict[int, list[dict[str, float]]], metric: str, steps: set[float] | None = None
-) -> list[float]:
-    """Per seed (in seed order) the mean of ``metric`` over its periodic evaluations
-    (those at ``steps`` only, when given)."""
-    out = []
+) -> dict[int, float]:
+    """Seed → the mean of ``metric`` over its periodic evaluations (those at ``steps``
+    only, when given), for the seeds with data."""
+    out = {}
     for seed in sorted(per_seed):
         values = [r.get(metric, math.nan) for r in per_seed[seed]
                   if steps is None or r.get("step") in steps]  # fmt: skip
         values = [v for v in values if not math.isnan(v)]
         if values:
-            out.append(float(np.mean(values)))
+            out[seed] = float(np.mean(values))
     return out
+
+
+def paired(a: str, xa: dict[int, T], b: str, xb: dict[int, T]) -> tuple[list[T], list[T]]:
+    """Both sides' values on the seeds both have, in seed order, seed s beside seed s. A
+    baseline is one fixed policy (played once, as seed 0): it stands beside every seed of
+    the other side, so only its episodes are redrawn."""
+    if _is_reference(a, xa) and not _is_reference(b, xb):
+        xa = dict.fromkeys(xb, next(iter(xa.values())))
+    elif _is_reference(b, xb) and not _is_reference(a, xa):
+        xb = dict.fromkeys(xa, next(iter(xb.values())))
+    seeds = sorted(set(xa) & set(xb))
+    return [xa[s] for s in seeds], [xb[s] for s in seeds]
+
+
+def _is_reference(name: str, values: dict) -> bool:
+    return name.startswith("baseline-") and len(values) == 1
 
 
 def common_steps(*runs: dict[int, list[dict[str, float]]]) -> set[float]:
@@ -120,45 +154,30 @@ def common_steps(*runs: dict[int, list[dict[str, float]]]) -> set[float]:
 
 def decide(claim: dict[str, Any], curves: dict, evals: dict) -> list[Comparison]:
     """Every comparison of one claim (a ``ClaimSpec`` as a dict, from scenario.json)."""
-    rng = np.random.default_rng(CLAIM_SEED)
     metric, source = claim.get("metric", "reward"), claim.get("eval", "")
     out = []
     for a, op, b in ClaimSpec(**claim).comparisons():
-        difference, seeds = None, 0
+        difference = None
         sign = 1.0 if op == ">" else -1.0
-        agreeing = 0
+        rng = comparison_rng(a, op, b, metric, source or "curve")
         if source:
             per_variant = evals.get(source, {})
-            xa = episode_values(per_variant.get(a, {}), metric)
-            xb = episode_values(per_variant.get(b, {}), metric)
-            xa, xb = _reference(a, xa, len(xb)), _reference(b, xb, len(xa))
-            seeds = min(len(xa), len(xb))
+            ea, eb = paired(a, episode_values(per_variant.get(a, {}), metric),
+                            b, episode_values(per_variant.get(b, {}), metric))  # fmt: skip
+            seeds = len(ea)
             if seeds:
-                difference = bootstrap_difference(xa, xb, rng)
-                agreeing = sum(
-                    sign * (x.mean() - y.mean()) > 0
-                    for x, y in zip(xa[:seeds], xb[:seeds], strict=True)
-                )
+                difference = bootstrap_difference(ea, eb, rng, DRAWS)
+            agreeing = sum(sign * (x.mean() - y.mean()) > 0 for x, y in zip(ea, eb, strict=True))
         else:
             ca, cb = curves.get(a, {}), curves.get(b, {})
             steps = common_steps(ca, cb)
-            xa, xb = curve_means(ca, metric, steps), curve_means(cb, metric, steps)
-            seeds = min(len(xa), len(xb))
+            xa, xb = paired(a, curve_means(ca, metric, steps), b, curve_means(cb, metric, steps))
+            seeds = len(xa)
             if seeds:
-                difference = bootstrap_seed_difference(xa, xb, rng)
-                agreeing = sum(
-                    sign * (x - y) > 0 for x, y in zip(xa[:seeds], xb[:seeds], strict=True)
-                )
+                difference = bootstrap_seed_difference(xa, xb, rng, DRAWS)
+            agreeing = sum(sign * (x - y) > 0 for x, y in zip(xa, xb, strict=True))
         out.append(Comparison(a, op, b, seeds, difference, int(agreeing)))
     return out
-
-
-def _reference(name: str, values: list[np.ndarray], slots: int) -> list[np.ndarray]:
-    """A baseline is one fixed policy (played once, as seed 0): it stands in every seed
-    slot of the other side, so only its episodes are redrawn."""
-    if name.startswith("baseline-") and len(values) == 1 and slots > 1:
-        return values * slots
-    return values
 
 
 def claims_section(meta: dict[str, Any], curves: dict, evals: dict, complete: int) -> list[str]:
@@ -173,7 +192,7 @@ def claims_section(meta: dict[str, Any], curves: dict, evals: dict, complete: in
     planned = len(meta.get("seeds_planned") or meta.get("seeds") or [])
     lines = ["## Claims", "",
              "Each comparison is a difference of means (a − b) with its 95% bootstrap "
-             "interval: over seeds and episodes, paired by seed slot and maze, on an "
+             "interval: over seeds and episodes, paired by seed and maze, on an "
              "evaluation; over seeds, on a training curve (each seed's mean over its periodic "
              "evaluations). A claim is supported when every interval lies on its side of 0, "
              "contradicted when one lies on the other side, and not decided otherwise; a "

@@ -15,6 +15,7 @@ from mjnav.experiments.verdicts import (
     claims_section,
     completeness,
     decide,
+    paired,
 )
 from mjnav.world.config import ConfigError
 
@@ -67,6 +68,26 @@ def test_claims_on_an_evaluation_and_on_curves():
     assert "| **abstraction** | reward, eval `d` | mlp > none | 3 |" in text
     assert "**contradicted**" in text and "training curve" in text
     assert claims_section({}, curves, evals, 0) == []
+
+
+def test_seeds_are_paired_by_number_and_each_interval_stands_alone():
+    # seed 1 of b is missing: seed 2 must meet seed 2, and a's seed 1 is left out.
+    assert paired("a", {0: "a0", 1: "a1", 2: "a2"}, "b", {0: "b0", 2: "b2"}) == (
+        ["a0", "a2"], ["b0", "b2"])  # fmt: skip
+    assert paired("baseline-x", {0: "r"}, "b", {1: "b1", 4: "b4"}) == (["r", "r"], ["b1", "b4"])
+    # mlp seeds 0 and 2 beat none's seeds 0 and 2 by 0.5; mlp's seed 1 is far below, but
+    # none has no seed 1, so it must not be set beside none's seed 2.
+    evals = {"d": evaluation({"mlp": [1.5, -5.0, 1.6], "none": [1.0, 9.0, 1.1]})}
+    del evals["d"]["none"][1]
+    only = decide({"name": "c", "eval": "d", "compare": ["mlp > none"]}, {}, evals)[0]
+    assert only.seeds == 2 and only.agreeing == 2
+    assert only.difference.estimate == pytest.approx(0.5, abs=0.05)
+    # A comparison's interval does not depend on the comparisons decided before it.
+    evals = {"d": evaluation({"mlp": [1.5, 1.6, 1.55], "none": [1.0, 1.1, 1.05],
+                              "rgae": [1.5, 1.0, 1.6]})}  # fmt: skip
+    both = decide({"name": "c", "eval": "d", "compare": ["mlp > none", "rgae > none"]}, {}, evals)
+    alone = decide({"name": "c", "eval": "d", "compare": ["rgae > none"]}, {}, evals)
+    assert both[1].difference == alone[0].difference
 
 
 def test_comparisons_the_paper_does_not_make_are_reported_apart():

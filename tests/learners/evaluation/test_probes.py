@@ -4,7 +4,12 @@ import numpy as np
 import pytest
 import torch
 
-from learners.evaluation.batch import StepRecord, evaluate_batch, intervene
+from learners.evaluation.batch import (
+    ChannelIntervention,
+    StepRecord,
+    derangement,
+    evaluate_batch,
+)
 from learners.evaluation.probes import AbstractionProbe, ChannelProbe, goal_direction
 from learners.networks.policy import PolicyOutput, make_policies, set_greedy
 from learners.training.config import TrainSpec
@@ -41,19 +46,50 @@ def test_zeroed_messages_reach_the_policy_as_zeros_and_change_what_it_does():
     assert not torch.equal(intact[1].outputs[0].move_logits, zero[1].outputs[0].move_logits)
 
 
-def test_shuffle_permutes_messages_across_the_copies_of_a_step():
-    obs = BatchObs(np.zeros((5, 2, 3, 3), np.int8),
-                   np.arange(5 * 2 * 1 * 3, dtype=np.uint8).reshape(5, 2, 1, 3), None)  # fmt: skip
-    out = intervene(obs, "shuffle", np.random.default_rng(0))
-    assert sorted(map(bytes, out.messages)) == sorted(map(bytes, obs.messages))
-    assert not np.array_equal(out.messages, obs.messages)
-    assert np.array_equal(out.tiles, obs.tiles)
-    assert intervene(obs, "intact", None) is obs
+def _obs(copies, start=0):
+    """Observations whose received messages differ in every copy (copy k's bits: k)."""
+    messages = np.stack([np.full((2, 1, 3), start + k, np.uint8) for k in range(copies)])
+    return BatchObs(np.zeros((copies, 2, 3, 3), np.int8), messages, None)
+
+
+def test_shuffle_never_gives_a_copy_its_own_messages():
+    shuffle = ChannelIntervention("shuffle", np.random.default_rng(0))
+    for trial in range(20):
+        obs = _obs(5)
+        out = shuffle(obs, np.arange(5), np.full(5, 1 + trial))
+        assert sorted(map(bytes, out.messages)) == sorted(map(bytes, obs.messages))
+        assert all(not np.array_equal(out.messages[k], obs.messages[k]) for k in range(5))
+        assert np.array_equal(out.tiles, obs.tiles)
+    two = shuffle(_obs(2), np.arange(2), np.array([3, 3]))  # two copies swap
+    assert np.array_equal(two.messages[0], _obs(2).messages[1])
+    same = _obs(2)
+    assert ChannelIntervention("intact")(same, np.arange(2), np.ones(2, int)) is same
     with pytest.raises(ValueError, match="needs a numpy Generator"):
-        intervene(obs, "shuffle", None)
+        ChannelIntervention("shuffle")
+    with pytest.raises(ValueError, match="channel='loud' is invalid"):
+        ChannelIntervention("loud")
     models, _ = policies()
     with pytest.raises(ValueError, match="channel='loud' is invalid"):
         evaluate_batch(models, CONFIG, 2, channel="loud")
+
+
+def test_a_copy_playing_alone_reads_another_episodes_messages():
+    shuffle = ChannelIntervention("shuffle", np.random.default_rng(0))
+    # Nothing kept yet: the all-zero bits of an episode's first step.
+    assert not shuffle(_obs(1, start=9), np.array([7]), np.array([4])).messages.any()
+    # An earlier chunk's episodes 0-2 at steps 1 and 2 (their bits 10-12, then 20-22).
+    shuffle(_obs(3, start=10), np.arange(3), np.full(3, 1))
+    shuffle(_obs(3, start=20), np.arange(3), np.full(3, 2))
+    lone = lambda episode, step: shuffle(_obs(1, start=99), np.array([episode]),  # noqa: E731
+                                         np.array([step])).messages[0, 0, 0, 0]  # fmt: skip
+    # Alone at step 2: another episode's messages of step 2, never its own.
+    assert {int(lone(1, 2)) for _ in range(30)} == {20, 22}
+    # Alone at a step no other episode reached: another episode's, at any step.
+    assert {int(lone(0, 9)) for _ in range(60)} == {11, 12, 21, 22}
+    # At step 0 every episode reads the env's all-zero start; nothing is drawn.
+    assert lone(0, 0) == 99
+    with pytest.raises(ValueError, match="at least 2 rows"):
+        derangement(1, np.random.default_rng(0))
 
 
 def test_interventions_are_reproducible_and_intact_is_the_default():
