@@ -9,7 +9,8 @@ The drop, intact − intervened, is bootstrapped over seeds and episodes, paired
 (``learners.evaluation.probes``). It gives the mutual information between a sender's
 symbol and the goal in its view and the goal's direction, and between a received symbol
 and the receiver's next move. The mean over seeds is shown with the permutation null's
-mean: what the estimator reads on the same samples with nothing to find.
+mean (over its 20 permutations; their largest is in ``probes.json`` as ``null_max``):
+what the estimator reads on the same samples with nothing to find.
 
 **What abstraction keeps.** Also from ``analysis/probes.json``: the fraction of edges
 kept per relation, the nodes removed per view, and the nodes kept per tile class. There
@@ -92,7 +93,8 @@ def channel_section(evals: dict, probes: dict) -> list[str]:
     if rows:
         lines += ["## Is the channel used?", "",
                   "Received messages replaced at test time: `zero` (all-zero bits), `shuffle` "
-                  "(at every step, the messages received in another episode of the batch). "
+                  "(at every step, the messages received in another episode, never the episode's own; "
+                  "learners.evaluation.batch.ChannelIntervention). "
                   "Each cell: the intervened mean, and the drop (intact − intervened) with its "
                   "95% bootstrap interval over seeds and episodes, paired by maze.", "",
                   "| variant | messages | seeds | " + " | ".join(m.replace("_", " ")
@@ -119,8 +121,8 @@ def channel_section(evals: dict, probes: dict) -> list[str]:
         mi_rows.append(f"| {variant} | {len(channels)} | " + " | ".join(cells) + " |")
     if mi_rows:
         lines += ["Mutual information in bits (mean over seeds; Miller–Madow corrected; in "
-                  "brackets the permutation null, what the estimator reads on the same "
-                  "samples with the pairing broken). Senders and receivers not yet on the "
+                  "brackets the permutation null, the mean of what the estimator reads on the same "
+                  "samples over 20 random breaks of the pairing). Senders and receivers not yet on the "
                   "goal; a receiver's first step, with the all-zero start message, is left "
                   "out. Goal direction: the compass sign of the goal's offset (9 values). The "
                   "last two columns: what a robot waiting on the goal could tell, I(symbol; "
