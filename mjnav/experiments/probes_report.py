@@ -29,6 +29,7 @@ import numpy as np
 from learners.evaluation.stats import bootstrap_difference
 from mjnav.experiments.report import first_meta
 from mjnav.experiments.verdicts import DRAWS, comparison_rng, episode_values, paired
+from mjnav.world.config import ConfigError, NavConfig
 
 DROP_METRICS = ("team_success", "reward", "spl")
 
@@ -45,9 +46,14 @@ def read_probes(run_dir: Path) -> dict[str, dict[int, dict[str, Any]]]:
 def _setting(meta: dict[str, Any]) -> tuple:
     """What must match between an intervened evaluation and its intact reference (the
     episode count need not: both start at the same maze seed, and the drop pairs their
-    common first episodes)."""
-    return (meta.get("backend"), json.dumps(meta.get("env", {}), sort_keys=True),
-            meta.get("seed"), meta.get("greedy"))  # fmt: skip
+    common first episodes). The env is compared as a ``NavConfig``, so that a key added
+    since with its default (an evaluation written later) still matches."""
+    env = meta.get("env", {})
+    try:
+        same_env: object = NavConfig.from_dict(env)
+    except (ConfigError, TypeError, ValueError):
+        same_env = json.dumps(env, sort_keys=True)
+    return meta.get("backend"), same_env, meta.get("seed"), meta.get("greedy")
 
 
 def common_episodes(a: list[np.ndarray], b: list[np.ndarray]) -> tuple[list, list]:

@@ -323,3 +323,21 @@ def test_a_fractions_curve_band_stays_in_zero_one_and_reward_is_not_clipped():
     low, high = curve_band("reward", mean, ci)
     np.testing.assert_allclose(low, mean - ci)
     np.testing.assert_allclose(high, mean + ci)
+
+
+def test_an_intervened_evaluation_meets_its_intact_one_across_a_new_env_key():
+    from mjnav.experiments.probes_report import channel_section
+
+    def run(channel, env, mean):
+        rng = np.random.default_rng(0)
+        meta = {"backend": "grid", "seed": 10, "greedy": False, "channel": channel, "env": env}
+        return {"mlp": {s: {**meta, "metrics": {m: {"values": list(rng.normal(mean, 0.1, 50))}
+                                                 for m in ("team_success", "reward", "spl")}}
+                        for s in range(2)}}  # fmt: skip
+
+    old = {"size": [7, 7], "density": 0.15}  # written before goal_cells existed
+    evals = {"d": run("intact", old, 1.0), "d_shuffle": run("shuffle", {**old, "goal_cells": None}, 0.5),
+             "far": run("zero", {**old, "density": 0.3}, 0.5)}  # fmt: skip
+    text = "\n".join(channel_section(evals, {}))
+    assert "| mlp | shuffle (`d_shuffle` vs `d`) | 2 |" in text and "drop +0.5" in text
+    assert "`far`" not in text  # another density has no intact reference
