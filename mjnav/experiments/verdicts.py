@@ -58,8 +58,9 @@ CLAIM_SEED = 20_240_613
 """Seed of the bootstrap's generators: a report reads the same intervals every time."""
 
 DRAWS = 10_000
-"""Bootstrap resamples of a comparison: with 10,000 the ends of a 95% interval move by
-about ±0.0002 from one generator to another on these figures' data."""
+"""Bootstrap resamples of a comparison. With 10,000, the ends of a 95% interval vary
+with a standard deviation of 0.0001-0.0002 over 8 generators (measured on the 8M
+figures' held-out claims, session 28); with 2,000 they varied by about ±0.0005."""
 
 
 def comparison_rng(*key: str) -> np.random.Generator:
