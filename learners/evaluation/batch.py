@@ -84,10 +84,10 @@ class ChannelIntervention:
     ``shuffle``: at each step the copies still playing read each other's messages along
     a random cycle (``derangement``, drawn from ``rng``), so none reads its own. A copy
     playing alone (the slowest episode of a chunk, once the others have ended) reads the
-    messages that a random other episode received at the same step, from this
-    evaluation's earlier chunks, or at any step when no other episode reached it; with
-    no other episode's messages yet (a chunk of one episode, first), the all-zero bits
-    of an episode's first step. Step 0's messages (the env's all-zero start) are never
+    messages that a random other episode of this evaluation received at the same step
+    (in an earlier chunk), or at any step when no other episode reached it; with no other
+    episode's messages yet (the first episode, with ``chunk = 1``), the all-zero bits of
+    an episode's first step. Step 0's messages (the env's all-zero start) are never
     drawn from. One object serves all the chunks of an evaluation, in order.
     """
 
@@ -115,10 +115,10 @@ class ChannelIntervention:
             rows = np.flatnonzero(steps == step)
             if len(rows) >= 2:
                 out[rows] = received[rows[derangement(len(rows), self.rng)]]
-                if step > 0:
-                    self._keep(int(step), episodes[rows], received[rows])
             else:
                 out[rows[0]] = self._other(int(step), int(episodes[rows[0]]), received[rows[0]])
+            if step > 0:  # kept after the draw: a copy never reads what it received
+                self._keep(int(step), episodes[rows], received[rows])
         return dataclasses.replace(obs, messages=out)
 
     def _keep(self, step: int, episodes: np.ndarray, messages: np.ndarray) -> None:

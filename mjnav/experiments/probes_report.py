@@ -19,6 +19,7 @@ is a picture of one view's kept graph (``plots/abstraction_<variant>.png``).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 from pathlib import Path
@@ -47,12 +48,13 @@ def _setting(meta: dict[str, Any]) -> tuple:
     """What must match between an intervened evaluation and its intact reference (the
     episode count need not: both start at the same maze seed, and the drop pairs their
     common first episodes). The env is compared as a ``NavConfig``, so that a key added
-    since with its default (an evaluation written later) still matches."""
-    env = meta.get("env", {})
-    try:
-        same_env: object = NavConfig.from_dict(env)
-    except (ConfigError, TypeError, ValueError):
-        same_env = json.dumps(env, sort_keys=True)
+    since with its default (an evaluation written later) still matches: a new key's
+    default must keep the behaviour from before it existed."""
+    env = meta.get("env")
+    same_env: object = json.dumps(env, sort_keys=True)
+    if isinstance(env, dict):
+        with contextlib.suppress(ConfigError, TypeError, ValueError):
+            same_env = NavConfig.from_dict(env)
     return meta.get("backend"), same_env, meta.get("seed"), meta.get("greedy")
 
 
@@ -83,7 +85,7 @@ def channel_section(evals: dict, probes: dict) -> list[str]:
             reference = evals[base].get(variant)
             if not reference:
                 continue
-            cells = []
+            cells, seeds = [], 0
             for m in DROP_METRICS:
                 a, b = paired(variant, episode_values(reference, m),
                               variant, episode_values(per_seed, m))  # fmt: skip
@@ -91,11 +93,12 @@ def channel_section(evals: dict, probes: dict) -> list[str]:
                     cells.append("–")
                     continue
                 a, b = common_episodes(a, b)
+                seeds = max(seeds, len(a))
                 mean_b = float(np.mean([x.mean() for x in b]))
                 drop = bootstrap_difference(a, b, comparison_rng(variant, base, name, m), DRAWS)
                 cells.append(f"{mean_b:.3f} (drop {drop})")
             rows.append(f"| {variant} | {how} (`{name}` vs `{base}`) | "
-                        f"{len(set(reference) & set(per_seed))} | " + " | ".join(cells) + " |")  # fmt: skip
+                        f"{seeds} | " + " | ".join(cells) + " |")  # fmt: skip
     if rows:
         lines += ["## Is the channel used?", "",
                   "Received messages replaced at test time: `zero` (all-zero bits), `shuffle` "

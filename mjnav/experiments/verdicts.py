@@ -60,7 +60,7 @@ CLAIM_SEED = 20_240_613
 DRAWS = 10_000
 """Bootstrap resamples of a comparison. With 10,000, the ends of a 95% interval vary
 with a standard deviation of 0.0001-0.0002 over 8 generators (measured on the 8M
-figures' held-out claims, session 28); with 2,000 they varied by about ±0.0005."""
+figures' held-out claims); with 2,000 they varied by about ±0.0005."""
 
 
 def comparison_rng(*key: str) -> np.random.Generator:

@@ -84,12 +84,27 @@ def test_a_copy_playing_alone_reads_another_episodes_messages():
                                          np.array([step])).messages[0, 0, 0, 0]  # fmt: skip
     # Alone at step 2: another episode's messages of step 2, never its own.
     assert {int(lone(1, 2)) for _ in range(30)} == {20, 22}
-    # Alone at a step no other episode reached: another episode's, at any step.
-    assert {int(lone(0, 9)) for _ in range(60)} == {11, 12, 21, 22}
+    # Alone at a step no other episode reached: another episode's, at any step (what
+    # the lone episodes above received, 9 and 99, kept too).
+    assert {int(lone(0, 9)) for _ in range(300)} == {9, 11, 12, 21, 22, 99}
+    # What a lone copy received is kept for the episodes after it, at its step.
+    fresh = ChannelIntervention("shuffle", np.random.default_rng(1))
+    fresh(_obs(1, start=42), np.array([0]), np.array([5]))
+    assert fresh(_obs(1, start=7), np.array([1]), np.array([5])).messages[0, 0, 0, 0] == 42
     # At step 0 every episode reads the env's all-zero start; nothing is drawn.
     assert lone(0, 0) == 99
     with pytest.raises(ValueError, match="at least 2 rows"):
         derangement(1, np.random.default_rng(0))
+
+
+def test_a_shuffle_of_one_episode_at_a_time_is_not_a_zeroing():
+    # With chunk=1 every episode plays alone; from the second on it reads earlier ones'.
+    models, _ = policies()
+    steps = []
+    evaluate_batch(models, CONFIG, 4, seed=3, generator=torch.Generator().manual_seed(0),
+                   chunk=1, channel="shuffle", rng=np.random.default_rng(0),
+                   recorder=steps.append)  # fmt: skip
+    assert any(s.obs.messages[s.steps > 0].any() for s in steps)
 
 
 def test_interventions_are_reproducible_and_intact_is_the_default():

@@ -63,6 +63,11 @@ def test_bootstrap_errors_name_the_problem():
         bootstrap_mean([[1.0], []], rng)
     with pytest.raises(ValueError, match="10 vs 12 episodes"):
         bootstrap_difference([np.ones(10)], [np.ones(12)], rng)
+    # Unpaired seed counts are the caller's to pair, not truncated here.
+    with pytest.raises(ValueError, match="as many seeds on both sides: 2 vs 3"):
+        bootstrap_difference([np.ones(5)] * 2, [np.ones(5)] * 3, rng)
+    with pytest.raises(ValueError, match="as many seeds on both sides: 3 vs 2"):
+        bootstrap_seed_difference([1.0, 2.0, 3.0], [1.0, 2.0], rng)
 
 
 def test_seed_difference():
