@@ -118,3 +118,13 @@ for name in paper_fig2_abstraction_8m paper_fig3_generalization_8m paper_fig4_re
   [ "$status" -eq 0 ] && copy "$name" "$name"
   [ "$status" -eq 0 ] || exit "$status"
 done
+# Session 28 fixed the shuffle intervention (learners/evaluation/batch.py,
+# ChannelIntervention: never an episode's own messages) and the bootstrap (one generator
+# per comparison, 10,000 draws, seeds paired by number). The kept runs were brought up to
+# it by deleting their shuffled evaluations and running the figure again, which redoes
+# only what is missing and rewrites the report (OMP_NUM_THREADS=1 when a training job
+# shares the cores):
+#   rm runs/paper_fig2_abstraction_8m/*/seed_*/eval/density_0.15_shuffle.json
+#   mjnav run paper_fig2_abstraction_8m --eval-workers 1 --quiet   # and paper_fig4_relations_8m
+#   mjnav report runs/paper_fig3_generalization_8m                 # verdicts only
+# and the same for comm_control_corners_listening (room_shuffle.json, its command above).
