@@ -99,7 +99,6 @@ class ChannelIntervention:
         self.rng = rng
         self._by_step: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
         """step -> [(episode ids, their received messages)] kept for lone copies."""
-        self._everything: tuple[np.ndarray, np.ndarray] | None = None
 
     def __call__(self, obs: BatchObs, episodes: np.ndarray, steps: np.ndarray) -> BatchObs:
         """``obs`` of the copies playing episodes ``episodes`` (ids, e.g. their seeds),
@@ -123,33 +122,27 @@ class ChannelIntervention:
 
     def _keep(self, step: int, episodes: np.ndarray, messages: np.ndarray) -> None:
         self._by_step.setdefault(step, []).append((episodes.copy(), messages.copy()))
-        self._everything = None
 
     def _other(self, step: int, episode: int, own: np.ndarray) -> np.ndarray:
         """Another episode's messages for a copy playing alone (class docstring)."""
-        assert self.rng is not None
         if step == 0:
             return own  # the all-zero start, the same in every episode
-        for ids, messages in (self._same_step(step), self._any_step()):
-            others = np.flatnonzero(ids != episode)
-            if len(others):
-                return messages[others[self.rng.integers(len(others))]]
-        return np.zeros_like(own)
+        found = self._draw(self._by_step.get(step, []), episode)
+        if found is None:
+            anywhere = [k for s in sorted(self._by_step) for k in self._by_step[s]]
+            found = self._draw(anywhere, episode)
+        return np.zeros_like(own) if found is None else found
 
-    def _same_step(self, step: int) -> tuple[np.ndarray, np.ndarray]:
-        kept = self._by_step.get(step, [])
+    def _draw(self, kept: list[tuple[np.ndarray, np.ndarray]], episode: int) -> np.ndarray | None:
+        """The messages of a random row of ``kept`` from another episode than ``episode``
+        (None when there is none)."""
+        assert self.rng is not None
         if not kept:
-            return np.zeros(0, np.int64), np.zeros((0,), np.uint8)
-        return np.concatenate([k[0] for k in kept]), np.concatenate([k[1] for k in kept])
-
-    def _any_step(self) -> tuple[np.ndarray, np.ndarray]:
-        if self._everything is None:
-            kept = [k for step in sorted(self._by_step) for k in self._by_step[step]]
-            if not kept:
-                return np.zeros(0, np.int64), np.zeros((0,), np.uint8)
-            self._everything = (np.concatenate([k[0] for k in kept]),
-                                np.concatenate([k[1] for k in kept]))  # fmt: skip
-        return self._everything
+            return None
+        others = np.flatnonzero(np.concatenate([ids for ids, _ in kept]) != episode)
+        if not len(others):
+            return None
+        return np.concatenate([m for _, m in kept])[others[self.rng.integers(len(others))]]
 
 
 @torch.no_grad()
