@@ -30,6 +30,7 @@ import torch
 from torch import nn
 
 from learners.evaluation.metrics import METRICS, Estimate, batch_episode_metrics, estimate
+from learners.evaluation.stats import derangement
 from learners.networks.policy import PolicyOutput, set_greedy
 from learners.networks.team import TeamCarry, choose_moves, sent_bits
 from mjnav.envs.batch import BatchGridWorld, BatchObs
@@ -59,22 +60,14 @@ class StepRecord:
     steps: np.ndarray
     """int (L,) decision steps already taken in the episode (0: its first step, when the
     received messages are the env's all-zero start, not anyone's message)."""
+    episodes: np.ndarray
+    """int (L,) each copy's episode, by its maze seed: the samples of one episode are not
+    independent (``learners.evaluation.stats.block_permutation_null``)."""
 
 
 def check_channel(channel: str) -> None:
     if channel not in CHANNEL_INTERVENTIONS:
         raise ValueError(f"channel={channel!r} is invalid: expected one of {CHANNEL_INTERVENTIONS}")
-
-
-def derangement(rows: int, rng: np.random.Generator) -> np.ndarray:
-    """int (rows,) a random cycle through ``rows`` ≥ 2 rows: row ``i`` reads row
-    ``order[i]``, and no row reads its own."""
-    if rows < 2:
-        raise ValueError(f"rows={rows!r} is invalid: a derangement needs at least 2 rows")
-    cycle = rng.permutation(rows)
-    order = np.empty(rows, np.int64)
-    order[cycle] = np.roll(cycle, 1)
-    return order
 
 
 class ChannelIntervention:
@@ -193,7 +186,8 @@ def play_chunk(
         if recorder is not None:
             recorder(StepRecord(live, seen, outputs, moves[live].copy(),
                                 world.positions[live].copy(), world.goals[live].copy(),
-                                carry.arrived.copy(), world.steps[live].copy()))  # fmt: skip
+                                carry.arrived.copy(), world.steps[live].copy(),
+                                np.asarray(seeds)[live]))  # fmt: skip
         step = world.step(moves, bits)
         returns += step.rewards
         collisions += step.collisions.sum(axis=1)

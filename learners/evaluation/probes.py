@@ -18,8 +18,10 @@ Its summary gives:
   goal, and I(received symbol; next move) over the receivers above whose sender is on
   the goal (it arrived by the step the message was received on, so the message's first
   step may precede the arrival by one);
-- each with ``learners.evaluation.stats.permutation_null``: what the estimator reads on
-  the same samples with the pairing broken.
+- each with two nulls, what the estimator reads on the same samples with the pairing
+  broken: ``learners.evaluation.stats.permutation_null`` breaks it one sample at a time,
+  ``block_permutation_null`` one episode at a time (each episode's symbols beside another
+  episode's goal, view or moves), which keeps what samples of one episode share.
 
 ``AbstractionProbe`` hooks the graph abstractors. For every observation it counts:
 - the edges kept per relation, against the view's full adjacency;
@@ -43,7 +45,12 @@ import torch
 from torch import nn
 
 from learners.evaluation.batch import StepRecord, evaluate_batch
-from learners.evaluation.stats import entropy, mutual_information, permutation_null
+from learners.evaluation.stats import (
+    block_permutation_null,
+    entropy,
+    mutual_information,
+    permutation_null,
+)
 from mjnav.world.config import NavConfig
 from mjnav.world.graph import resolve_relations
 from mjnav.world.tiles import N_TILE_CLASSES, Tile
@@ -79,6 +86,10 @@ class ChannelProbe:
         self.waiting_sent: list[np.ndarray] = []  # senders on the goal: symbol, goal cell
         self.waiting_cell: list[np.ndarray] = []
         self.from_waiting: list[np.ndarray] = []  # received from a sender on the goal
+        # The episode of every sample above: sender, waiting sender and receiver samples.
+        self.sent_episode: list[np.ndarray] = []
+        self.waiting_episode: list[np.ndarray] = []
+        self.received_episode: list[np.ndarray] = []
 
     def __call__(self, record: StepRecord) -> None:
         if record.outputs[0].message_symbol is None:
@@ -91,9 +102,11 @@ class ChannelProbe:
             self.sent.append(symbol[active])
             self.in_view.append(seen[active])
             self.direction.append(direction[active])
+            self.sent_episode.append(record.episodes[active])
             cell = record.goals[:, 0].astype(np.int64) * 100_000 + record.goals[:, 1]
             self.waiting_sent.append(symbol[~active])
             self.waiting_cell.append(cell[~active])
+            self.waiting_episode.append(record.episodes[~active])
             assert record.obs.messages is not None
             listening = active & (record.steps > 0)
             senders = [j for j in range(self.n) if j != i]  # increasing order without i
@@ -102,6 +115,7 @@ class ChannelProbe:
                 self.received.append(got[listening])
                 self.moves.append(record.moves[listening, i])
                 self.from_waiting.append(record.arrived[listening, j])
+                self.received_episode.append(record.episodes[listening])
 
     def summary(self, rng: np.random.Generator, null_draws: int = 20) -> dict[str, Any]:
         sent, in_view = np.concatenate(self.sent), np.concatenate(self.in_view)
@@ -110,13 +124,21 @@ class ChannelProbe:
         waiting_sent = np.concatenate(self.waiting_sent)
         waiting_cell = np.concatenate(self.waiting_cell)
         from_waiting = np.concatenate(self.from_waiting)
+        sent_ep = np.concatenate(self.sent_episode)
+        waiting_ep = np.concatenate(self.waiting_episode)
+        received_ep = np.concatenate(self.received_episode)
 
-        def mi(x: np.ndarray, y: np.ndarray) -> dict[str, float | None]:
+        def mi(x: np.ndarray, y: np.ndarray, episodes: np.ndarray) -> dict[str, float | None]:
+            keys = ("bits", "null_mean", "null_max", "block_null_mean", "block_null_max")
+            out: dict[str, float | None] = dict.fromkeys(keys)
             if x.size == 0:  # e.g. no sender reached the goal
-                return {"bits": None, "null_mean": None, "null_max": None}
-            null_mean, null_max = permutation_null(x, y, rng, null_draws)
-            return {"bits": mutual_information(x, y), "null_mean": null_mean,
-                    "null_max": null_max}  # fmt: skip
+                return out
+            out["bits"] = mutual_information(x, y)
+            out["null_mean"], out["null_max"] = permutation_null(x, y, rng, null_draws)
+            block = block_permutation_null(x, y, episodes, rng, null_draws)
+            if block is not None:  # None: the samples come from one episode
+                out["block_null_mean"], out["block_null_max"] = block
+            return out
 
         return {
             "samples_sent": int(sent.size),
@@ -124,13 +146,15 @@ class ChannelProbe:
             "symbols_used": int(np.unique(sent).size),
             "symbol_entropy": entropy(sent),
             "goal_in_view_rate": float(in_view.mean()),
-            "mi_symbol_goal_in_view": mi(sent, in_view),
-            "mi_symbol_goal_direction": mi(sent, direction),
-            "mi_received_next_move": mi(received, moves),
+            "mi_symbol_goal_in_view": mi(sent, in_view, sent_ep),
+            "mi_symbol_goal_direction": mi(sent, direction, sent_ep),
+            "mi_received_next_move": mi(received, moves, received_ep),
             "samples_waiting_sent": int(waiting_sent.size),
             "samples_from_waiting": int(from_waiting.sum()),
-            "mi_waiting_symbol_goal_cell": mi(waiting_sent, waiting_cell),
-            "mi_from_waiting_next_move": mi(received[from_waiting], moves[from_waiting]),
+            "mi_waiting_symbol_goal_cell": mi(waiting_sent, waiting_cell, waiting_ep),
+            "mi_from_waiting_next_move": mi(
+                received[from_waiting], moves[from_waiting], received_ep[from_waiting]
+            ),  # fmt: skip
             "move_entropy": entropy(moves),
         }
 

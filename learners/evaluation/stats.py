@@ -23,7 +23,11 @@ wide interval; that is the honest width of three training runs.
 **Mutual information** (``mutual_information``). This is the plug-in estimate in bits,
 with the Miller–Madow correction, of two discrete sequences. ``permutation_null`` gives
 what the same estimator reads on the same data when the pairing is broken, which is the
-level a finite sample shows with no dependence at all.
+level a finite sample shows with no dependence at all. The samples of one episode are
+not independent (its goal cell is fixed, a symbol may be held for many steps), and a
+null that breaks the pairing one sample at a time reads too little where they are not:
+``block_permutation_null`` breaks it one episode at a time instead, setting each
+episode's X beside another episode's Y.
 """
 
 from __future__ import annotations
@@ -188,4 +192,52 @@ def permutation_null(
     same samples: what the estimator reads when X and Y are independent."""
     xs, ys = np.asarray(x).reshape(-1), np.asarray(y).reshape(-1)
     values = [mutual_information(xs, ys[rng.permutation(ys.size)]) for _ in range(draws)]
+    return float(np.mean(values)), float(np.max(values))
+
+
+def derangement(rows: int, rng: np.random.Generator) -> np.ndarray:
+    """int (rows,) a random cycle through ``rows`` ≥ 2 rows: row ``i`` reads row
+    ``order[i]``, and no row reads its own."""
+    if rows < 2:
+        raise ValueError(f"rows={rows!r} is invalid: a derangement needs at least 2 rows")
+    cycle = rng.permutation(rows)
+    order = np.empty(rows, np.int64)
+    order[cycle] = np.roll(cycle, 1)
+    return order
+
+
+def block_permutation_null(
+    x: Sequence[int] | np.ndarray,
+    y: Sequence[int] | np.ndarray,
+    blocks: Sequence[int] | np.ndarray,
+    rng: np.random.Generator,
+    draws: int = 20,
+) -> tuple[float, float] | None:
+    """Mean and maximum of ``mutual_information`` over ``draws`` pairings that break the
+    dependence between blocks (episodes) but keep the dependence within them.
+
+    Each draw sends every block to another one (``derangement``): block b's X samples,
+    in order, sit beside block ``order[b]``'s Y samples in order, repeated cyclically or
+    cut to b's length. What the estimator reads then is what samples correlated within
+    an episode show with no dependence between X and Y across episodes. None with fewer
+    than 2 blocks, where no other block exists.
+    """
+    xs, ys = np.asarray(x).reshape(-1), np.asarray(y).reshape(-1)
+    bs = np.asarray(blocks).reshape(-1)
+    if not xs.size == ys.size == bs.size:
+        raise ValueError(f"block_permutation_null: {xs.size} x values, {ys.size} y values and "
+                         f"{bs.size} block labels; expected as many of each")  # fmt: skip
+    labels, inverse = np.unique(bs, return_inverse=True)
+    if labels.size < 2:
+        return None
+    order = np.argsort(inverse, kind="stable")  # grouped by block, in sample order
+    xs, ys = xs[order], ys[order]
+    counts = np.bincount(inverse)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    block = np.repeat(np.arange(labels.size), counts)
+    within = np.arange(xs.size) - starts[block]  # each sample's place in its block
+    values = []
+    for _ in range(draws):
+        partner = derangement(labels.size, rng)[block]
+        values.append(mutual_information(xs, ys[starts[partner] + within % counts[partner]]))
     return float(np.mean(values)), float(np.max(values))

@@ -8,9 +8,11 @@ The drop, intact − intervened, is bootstrapped over seeds and episodes, paired
 **What the symbols carry.** This comes from each seed's ``analysis/probes.json``
 (``learners.evaluation.probes``). It gives the mutual information between a sender's
 symbol and the goal in its view and the goal's direction, and between a received symbol
-and the receiver's next move. The mean over seeds is shown with the permutation null's
-mean (over its 20 permutations; their largest is in ``probes.json`` as ``null_max``):
-what the estimator reads on the same samples with nothing to find.
+and the receiver's next move. The mean over seeds is shown with the permutation nulls'
+means (over their 20 permutations; their largest are in ``probes.json`` as ``null_max``
+and ``block_null_max``): what the estimator reads on the same samples with nothing to
+find, the pairing broken one sample at a time and one episode at a time. Probes written
+before the episode null existed show the first only.
 
 **What abstraction keeps.** Also from ``analysis/probes.json``: the fraction of edges
 kept per relation, the nodes removed per view, and the nodes kept per tile class. There
@@ -118,20 +120,28 @@ def channel_section(evals: dict, probes: dict) -> list[str]:
         def mean(key: str, sub: str | None = None, of: list = channels) -> float:
             return float(np.mean([c[key][sub] if sub else c[key] for c in of]))
 
+        def mi_cell(key: str, of: list) -> str:
+            nulls = f"null {mean(key, 'null_mean', of):.4f}"
+            if all(c[key].get("block_null_mean") is not None for c in of):
+                nulls += f", by episode {mean(key, 'block_null_mean', of):.4f}"
+            return f"{mean(key, 'bits', of):.4f} ({nulls})"
+
         cells = [f"{mean('symbols_used'):.0f}", f"{mean('symbol_entropy'):.2f}"]
         for key in ("mi_symbol_goal_in_view", "mi_symbol_goal_direction",
                     "mi_received_next_move"):  # fmt: skip
-            cells.append(f"{mean(key, 'bits'):.4f} (null {mean(key, 'null_mean'):.4f})")
+            cells.append(mi_cell(key, channels))
         for key in ("mi_waiting_symbol_goal_cell", "mi_from_waiting_next_move"):
             # Absent from probes written before these were measured; None without samples.
             have = [c for c in channels if c.get(key, {}).get("bits") is not None]
-            cells.append(f"{mean(key, 'bits', have):.4f} (null {mean(key, 'null_mean', have):.4f})"
-                         if have else "–")  # fmt: skip
+            cells.append(mi_cell(key, have) if have else "–")
         mi_rows.append(f"| {variant} | {len(channels)} | " + " | ".join(cells) + " |")
     if mi_rows:
         lines += ["Mutual information in bits (mean over seeds; Miller–Madow corrected; in "
-                  "brackets the permutation null, the mean of what the estimator reads on the same "
-                  "samples over 20 random breaks of the pairing). Senders and receivers not yet on the "
+                  "brackets the permutation nulls, the mean of what the estimator reads on the same "
+                  "samples over 20 random breaks of the pairing: `null` one sample at a time, "
+                  "`by episode` one episode at a time, each episode's symbols beside another "
+                  "episode's samples, which keeps what one episode's samples share, such as its "
+                  "goal cell; a value is worth something only above both). Senders and receivers not yet on the "
                   "goal; a receiver's first step, with the all-zero start message, is left "
                   "out. Goal direction: the compass sign of the goal's offset (9 values). The "
                   "last two columns: what a robot waiting on the goal could tell, I(symbol; "

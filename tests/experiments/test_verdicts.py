@@ -273,6 +273,8 @@ def test_channel_evaluations_probes_claims_and_a_scenario_on_its_policies(tmp_pa
     assert "zero (`d_zero` vs `d`)" in report and "I(received; next move)" in report
     assert "I(symbol; goal cell), on the goal" in report
     assert "samples_waiting_sent" in probes["channel"]
+    assert probes["channel"]["mi_symbol_goal_in_view"]["block_null_mean"] is not None
+    assert "by episode" in report
     assert (runs / "two" / "plots" / "abstraction_mlp.png").stat().st_size > 1000
     # The later scenario trains nothing and writes its evaluations in its own directory.
     assert main(["run", str(tmp_path / "later.toml"), "--out", str(runs / "later"), "--quiet"]) == 0
@@ -341,3 +343,20 @@ def test_an_intervened_evaluation_meets_its_intact_one_across_a_new_env_key():
     text = "\n".join(channel_section(evals, {}))
     assert "| mlp | shuffle (`d_shuffle` vs `d`) | 2 |" in text and "drop +0.5" in text
     assert "`far`" not in text  # another density has no intact reference
+
+
+def test_the_mutual_information_table_shows_the_episode_null_where_every_seed_has_it():
+    from mjnav.experiments.probes_report import channel_section
+
+    def probe(block):
+        mi = {"bits": 0.2, "null_mean": 0.01, "null_max": 0.02}
+        if block:
+            mi |= {"block_null_mean": 0.15, "block_null_max": 0.3}
+        keys = ("mi_symbol_goal_in_view", "mi_symbol_goal_direction", "mi_received_next_move")
+        return {"channel": {"symbols_used": 4, "symbol_entropy": 2.0} | dict.fromkeys(keys, mi)}
+
+    both = "\n".join(channel_section({}, {"mlp": {0: probe(True), 1: probe(True)}}))
+    assert "| mlp | 2 | 4 | 2.00 | 0.2000 (null 0.0100, by episode 0.1500) |" in both
+    # A seed probed before the episode null existed: the table shows the sample null only.
+    mixed = "\n".join(channel_section({}, {"mlp": {0: probe(True), 1: probe(False)}}))
+    assert "| 0.2000 (null 0.0100) |" in mixed and "by episode 0." not in mixed

@@ -1,16 +1,14 @@
 """Channel interventions at test time, and the channel and abstraction probes."""
 
+import itertools
+
 import numpy as np
 import pytest
 import torch
 
-from learners.evaluation.batch import (
-    ChannelIntervention,
-    StepRecord,
-    derangement,
-    evaluate_batch,
-)
+from learners.evaluation.batch import ChannelIntervention, StepRecord, evaluate_batch
 from learners.evaluation.probes import AbstractionProbe, ChannelProbe, goal_direction
+from learners.evaluation.stats import derangement
 from learners.networks.policy import PolicyOutput, make_policies, set_greedy
 from learners.training.config import TrainSpec
 from mjnav.envs.batch import BatchObs
@@ -32,6 +30,17 @@ def recorded(models, channel, rng=None, episodes=6):
     evaluate_batch(models, CONFIG, episodes, seed=3, generator=torch.Generator().manual_seed(0),
                    channel=channel, rng=rng, recorder=steps.append)  # fmt: skip
     return steps
+
+
+def test_a_step_record_names_each_copys_episode_by_its_maze_seed():
+    models, _ = policies()
+    steps = []
+    evaluate_batch(models, CONFIG, 6, seed=3, generator=torch.Generator().manual_seed(0),
+                   chunk=4, recorder=steps.append)  # fmt: skip
+    first = [s for s in steps if (s.steps == 0).all()]  # each chunk's first step
+    assert [s.episodes.tolist() for s in first] == [[3, 4, 5, 6], [7, 8]]
+    for s in steps:  # the live copies' rows of their chunk, in order
+        assert s.episodes.tolist() == (s.live + (3 if s.episodes[0] < 7 else 7)).tolist()
 
 
 def test_zeroed_messages_reach_the_policy_as_zeros_and_change_what_it_does():
@@ -117,14 +126,21 @@ def test_interventions_are_reproducible_and_intact_is_the_default():
     )
 
 
-def _record(symbols, tiles, positions, goals, moves, received, steps, arrived=None):
+def _record(symbols, tiles, positions, goals, moves, received, steps, arrived=None, episodes=None):
+    """One StepRecord; by default every copy is an episode of its own (a fresh label)."""
     outputs = [PolicyOutput(torch.zeros(len(steps), 4), torch.zeros(len(steps)), None,
                             torch.tensor(0.0), message_symbol=torch.as_tensor(s))
                for s in symbols]  # fmt: skip
     obs = BatchObs(tiles, received, None)
     n = len(steps)
     arrived = np.zeros((n, 2), bool) if arrived is None else arrived
-    return StepRecord(np.arange(n), obs, outputs, moves, positions, goals, arrived, steps)
+    if episodes is None:
+        episodes = np.arange(n) + next(_LABELS) * n
+    return StepRecord(np.arange(n), obs, outputs, moves, positions, goals, arrived, steps,
+                      episodes)  # fmt: skip
+
+
+_LABELS = itertools.count()
 
 
 def test_channel_probe_measures_a_symbol_that_names_the_goal_in_view():
@@ -236,6 +252,35 @@ def test_channel_probe_without_a_sender_on_the_goal_reports_none():
                   rng.integers(0, 4, (n, 2)), received, np.ones(n, np.int64)))  # fmt: skip
     summary = probe.summary(np.random.default_rng(1), null_draws=2)
     assert summary["samples_waiting_sent"] == 0 and summary["samples_from_waiting"] == 0
-    assert summary["mi_waiting_symbol_goal_cell"] == {"bits": None, "null_mean": None,
-                                                      "null_max": None}  # fmt: skip
+    assert set(summary["mi_waiting_symbol_goal_cell"].values()) == {None}
+    assert set(summary["mi_waiting_symbol_goal_cell"]) == {
+        "bits",
+        "null_mean",
+        "null_max",
+        "block_null_mean",
+        "block_null_max",
+    }
     assert summary["mi_symbol_goal_in_view"]["bits"] is not None
+
+
+def test_the_block_null_sees_what_an_episodes_shared_samples_fake():
+    # Robot 0 waits on the goal for the whole episode and sends one symbol, chosen at
+    # random, never from the cell: nothing to find. With 60 episodes of 20 steps over
+    # 16 cells and 16 symbols the estimate reads well above 0, and only the null that
+    # keeps each episode's samples together reads as much.
+    rng = np.random.default_rng(0)
+    probe = ChannelProbe(NavConfig(size=7, comm_bits=4))
+    cells = np.array([[r, c] for r in range(1, 5) for c in range(1, 5)])
+    for episode in range(60):
+        n = 20
+        symbol, cell = rng.integers(0, 16), cells[rng.integers(0, 16)]
+        arrived = np.stack([np.ones(n, bool), np.zeros(n, bool)], axis=1)
+        received = rng.integers(0, 2, (n, 2, 1, 4)).astype(np.uint8)
+        probe(_record([np.full(n, symbol), rng.integers(0, 16, n)],
+                      np.zeros((n, 2, 7, 7), np.int8), rng.integers(0, 7, (n, 2, 2)),
+                      np.tile(cell, (n, 1)), rng.integers(0, 4, (n, 2)), received,
+                      np.arange(n) + 1, arrived, np.full(n, episode)))  # fmt: skip
+    waiting = probe.summary(np.random.default_rng(1), null_draws=10)["mi_waiting_symbol_goal_cell"]
+    assert waiting["bits"] > 0.5
+    assert waiting["null_max"] < 0.25 * waiting["bits"]
+    assert waiting["block_null_mean"] == pytest.approx(waiting["bits"], rel=0.3)

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from learners.evaluation.stats import (
+    block_permutation_null,
     bootstrap_difference,
     bootstrap_mean,
     bootstrap_seed_difference,
@@ -98,3 +99,37 @@ def test_the_correction_and_the_null_handle_many_rare_symbols():
     assert corrected <= null_max + 0.05 and null_mean < 0.2
     with pytest.raises(ValueError, match="3 x values vs 2 y values"):
         mutual_information([1, 2, 3], [1, 2])
+
+
+def test_the_block_null_keeps_what_samples_of_one_episode_share():
+    # X and Y fixed within each of 200 episodes of 50 samples and independent across
+    # them: 10,000 samples, but only 200 independent pairs over 8 x 8 values. The
+    # estimate reads far above 0; breaking the pairing one sample at a time hides why.
+    rng = np.random.default_rng(0)
+    episodes = np.repeat(np.arange(200), 50)
+    x, y = rng.integers(0, 8, 200)[episodes], rng.integers(0, 8, 200)[episodes]
+    bits = mutual_information(x, y)
+    sample_mean, _ = permutation_null(x, y, np.random.default_rng(1), draws=10)
+    block = block_permutation_null(x, y, episodes, np.random.default_rng(1), draws=10)
+    assert block is not None
+    block_mean, block_max = block
+    assert bits > 0.1 and sample_mean < 0.02
+    # Plug-in bias with 200 pairs: 7 · 7 / (2 · 200 · ln 2) = 0.177 bits, less the
+    # Miller–Madow correction made for 10,000 samples (0.005); the null reads about that.
+    assert block_mean == pytest.approx(0.172, abs=0.04) and bits <= block_max
+    # A real dependence stands far above the block null: Y copies X in every episode.
+    same = block_permutation_null(x, x, episodes, np.random.default_rng(1), draws=10)
+    assert same is not None and mutual_information(x, x) > 2.5 > 5 * same[1]
+
+
+def test_the_block_null_pairs_whole_episodes_in_order():
+    # Two episodes: each draw can only set one's X beside the other's Y, cycled or cut
+    # to its length: X 0,1,2 | 5,6 beside Y 5,6,5 | 0,1 (the pairing then is exact).
+    x, y, episodes = [0, 1, 2, 5, 6], [0, 1, 2, 5, 6], ["a", "a", "a", "b", "b"]
+    result = block_permutation_null(x, y, episodes, np.random.default_rng(0), draws=3)
+    assert result is not None
+    expected = mutual_information([0, 1, 2, 5, 6], [5, 6, 5, 0, 1])
+    assert result == pytest.approx((expected, expected))
+    assert block_permutation_null(x, y, ["a"] * 5, np.random.default_rng(0)) is None
+    with pytest.raises(ValueError, match="5 x values, 5 y values and 4 block labels"):
+        block_permutation_null(x, y, episodes[:4], np.random.default_rng(0))
