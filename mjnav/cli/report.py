@@ -36,6 +36,7 @@ def run(args: argparse.Namespace) -> int:
         curves_metrics=meta.get("curves", ("reward", "timeout")),
         bars=meta.get("bars", ()),
         command=meta.get("command", ""),
+        commands=meta.get("commands", ()),
     )
     print(f"wrote {path}")
     return 0

@@ -207,6 +207,18 @@ def plot_bars(per_variant: dict[str, dict[int, dict]], path: Path, title: str) -
     plt.close(fig)
 
 
+def _commands(command: str, commands: Sequence[str]) -> list[str]:
+    """The report's command lines: the first command, then any later sittings'."""
+    commands = [c for c in commands if c] or ([command] if command else [])
+    if not commands:
+        return [""]
+    lines = [f"- Command: `{commands[0]}`"]
+    if len(commands) > 1:
+        lines.append("- Later sittings (resumed or re-evaluated): "
+                     + "; ".join(f"`{c}`" for c in commands[1:]))  # fmt: skip
+    return lines
+
+
 def write_report(
     run_dir: str | Path,
     title: str = "",
@@ -215,15 +227,20 @@ def write_report(
     bars: Sequence[str] = (),
     command: str = "",
     extra: str = "",
+    commands: Sequence[str] = (),
 ) -> Path:
-    """Write ``report.md`` and ``plots/`` for a run directory; returns the report's path."""
+    """Write ``report.md`` and ``plots/`` for a run directory; returns the report's path.
+
+    ``commands``: every distinct command that ran in it, first use first
+    (``mjnav.experiments.runner.command_history``); the report names the first as the
+    command and the others as later sittings. Without it, ``command`` alone."""
     run_dir = Path(run_dir)
     curves, evals = read_curves(run_dir), read_evals(run_dir)
     lines = [f"# {title or run_dir.name}", ""]
     if description:
         lines += [description.strip(), ""]
     lines += [
-        f"- Command: `{command}`" if command else "",
+        *_commands(command, commands),
         f"- Hardware: {platform.machine()}, {_cpus()} CPU cores, {platform.system()} "
         f"(Python {platform.python_version()})",
         "",

@@ -26,6 +26,7 @@ Output directory layout::
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 from collections.abc import Callable, Sequence
@@ -444,8 +445,22 @@ def report_phase(scenario: Scenario, out: Path) -> Path:
     return write_report(
         out, title=scenario.name, description=scenario.header.description,
         curves_metrics=scenario.report.curves, bars=scenario.report.bars,
-        command=meta.get("command", ""),
+        command=meta.get("command", ""), commands=meta.get("commands", ()),
     )  # fmt: skip
+
+
+def command_history(out: Path, command: str) -> list[str]:
+    """Every distinct command that has run in ``out``, in the order of first use, with
+    ``command`` last if it is new. A figure made over several sittings (a resume, a
+    re-evaluation) keeps the command that started it."""
+    path = out / "scenario.json"
+    before: list[str] = []
+    if path.exists():
+        with contextlib.suppress(json.JSONDecodeError, OSError):
+            old = json.loads(path.read_text())
+            before = list(old.get("commands") or [old.get("command") or ""])
+    before = [c for c in before if c]
+    return before if command in before or not command else [*before, command]
 
 
 def _write_meta(
@@ -455,6 +470,7 @@ def _write_meta(
         **asdict(scenario.header),
         "scenario_file": str(scenario.path),
         "command": command,
+        "commands": command_history(out, command),
         "curves": list(scenario.report.curves),
         "bars": list(scenario.report.bars),
         "variants": [v.name for v in scenario.variants],

@@ -1,6 +1,7 @@
 """Scenario files, the mjnav commands end to end on a tiny budget, and resuming a run."""
 
 import json
+import sys
 from pathlib import Path
 
 import pytest
@@ -216,6 +217,26 @@ def test_a_finished_run_resumed_trains_nothing_and_loses_nothing(tiny_run, capsy
     # the checkpoint already holds the whole budget: nothing is trained again or lost
     assert (seed / "metrics.csv").read_text() == curve_before
     assert (seed / "train_done.json").exists() and (seed / "eval" / "grid.json").exists()
+
+
+def test_a_later_sitting_keeps_the_command_that_started_the_run(tiny_run, capsys, monkeypatch):
+    path, out = tiny_run
+    first = json.loads((out / "scenario.json").read_text())["commands"]
+    assert len(first) == 1 and first[0].startswith("mjnav ")
+    main(["run", str(path), "--out", str(out), "--quiet"])  # the same command again
+    assert json.loads((out / "scenario.json").read_text())["commands"] == first
+    monkeypatch.setattr(sys, "argv", ["mjnav", "run", "tiny", "--eval-workers", "2"])
+    assert main(["run", str(path), "--out", str(out), "--quiet", "--eval-workers", "2"]) == 0
+    capsys.readouterr()
+    meta = json.loads((out / "scenario.json").read_text())
+    later = "mjnav run tiny --eval-workers 2"
+    assert meta["commands"] == [*first, later] and meta["command"] == later
+    report = (out / "report.md").read_text()
+    assert f"- Command: `{first[0]}`" in report
+    assert f"- Later sittings (resumed or re-evaluated): `{later}`" in report
+    # `mjnav report` rewrites it the same way.
+    assert main(["report", str(out)]) == 0
+    assert (out / "report.md").read_text().count(f"`{later}`") == 1
 
 
 def test_a_run_with_other_settings_is_neither_skipped_nor_resumed(tiny_run, capsys):
