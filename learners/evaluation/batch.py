@@ -166,6 +166,7 @@ def play_chunk(
     bits = np.zeros((copies, n, config.comm_bits), np.uint8) if config.comm_bits else None
     rows: list[dict[str, float] | None] = [None] * copies
     pending = np.ones(copies, bool)  # still in the first episode
+    episodes = np.asarray(seeds)  # each copy's episode, by its maze seed
     while pending.any():
         live = np.flatnonzero(pending)
         # Only the copies still in their first episode are evaluated; the others step
@@ -175,7 +176,7 @@ def play_chunk(
         seen = obs.take(live)
         if altered:
             assert intervention is not None
-            seen = intervention(seen, np.asarray(seeds)[live], world.steps[live])
+            seen = intervention(seen, episodes[live], world.steps[live])
             carry.sent = None  # the policies read the altered messages as they are
         outputs = carry.act(policies, seen, config.size, generator)
         moves[:] = 0
@@ -187,7 +188,7 @@ def play_chunk(
             recorder(StepRecord(live, seen, outputs, moves[live].copy(),
                                 world.positions[live].copy(), world.goals[live].copy(),
                                 carry.arrived.copy(), world.steps[live].copy(),
-                                np.asarray(seeds)[live]))  # fmt: skip
+                                episodes[live]))  # fmt: skip
         step = world.step(moves, bits)
         returns += step.rewards
         collisions += step.collisions.sum(axis=1)

@@ -127,6 +127,9 @@ class ChannelProbe:
         sent_ep = np.concatenate(self.sent_episode)
         waiting_ep = np.concatenate(self.waiting_episode)
         received_ep = np.concatenate(self.received_episode)
+        # The episode null draws from a stream of its own, so that the per-sample null's
+        # draws are the same as before the episode null existed.
+        block_rng = rng.spawn(1)[0]
 
         def mi(x: np.ndarray, y: np.ndarray, episodes: np.ndarray) -> dict[str, float | None]:
             keys = ("bits", "null_mean", "null_max", "block_null_mean", "block_null_max")
@@ -135,7 +138,7 @@ class ChannelProbe:
                 return out
             out["bits"] = mutual_information(x, y)
             out["null_mean"], out["null_max"] = permutation_null(x, y, rng, null_draws)
-            block = block_permutation_null(x, y, episodes, rng, null_draws)
+            block = block_permutation_null(x, y, episodes, block_rng, null_draws)
             if block is not None:  # None: the samples come from one episode
                 out["block_null_mean"], out["block_null_max"] = block
             return out

@@ -214,7 +214,7 @@ def block_permutation_null(
     draws: int = 20,
 ) -> tuple[float, float] | None:
     """Mean and maximum of ``mutual_information`` over ``draws`` pairings that break the
-    dependence between blocks (episodes) but keep the dependence within them.
+    X–Y pairing across blocks (episodes), keeping each series' order within its block.
 
     Each draw sends every block to another one (``derangement``): block b's X samples,
     in order, sit beside block ``order[b]``'s Y samples in order, repeated cyclically or

@@ -120,7 +120,7 @@ def channel_section(evals: dict, probes: dict) -> list[str]:
         def mean(key: str, sub: str | None = None, of: list = channels) -> float:
             return float(np.mean([c[key][sub] if sub else c[key] for c in of]))
 
-        def mi_cell(key: str, of: list) -> str:
+        def mi_cell(key: str, of: list[dict[str, Any]]) -> str:
             nulls = f"null {mean(key, 'null_mean', of):.4f}"
             if all(c[key].get("block_null_mean") is not None for c in of):
                 nulls += f", by episode {mean(key, 'block_null_mean', of):.4f}"

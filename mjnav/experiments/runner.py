@@ -16,7 +16,8 @@ Phases, each skipped when its output already exists:
 
 Output directory layout::
 
-    <out>/scenario.json                  the scenario's header and the command
+    <out>/scenario.json                  the scenario's header, the command and every
+                                         distinct command run in it (``commands``)
     <out>/<variant>/seed_<s>/config.json  resolved training config (TrainSpec)
     <out>/<variant>/seed_<s>/checkpoint.pt, metrics.csv, tb/, train_done.json
     <out>/<variant>/seed_<s>/eval/<name>.json
@@ -454,11 +455,17 @@ def command_history(out: Path, command: str) -> list[str]:
     ``command`` last if it is new. A figure made over several sittings (a resume, a
     re-evaluation) keeps the command that started it."""
     path = out / "scenario.json"
-    before: list[str] = []
+    old: Any = None
     if path.exists():
-        with contextlib.suppress(json.JSONDecodeError, OSError):
+        with contextlib.suppress(ValueError, OSError):  # unreadable: no history
             old = json.loads(path.read_text())
-            before = list(old.get("commands") or [old.get("command") or ""])
+    before: list[str] = []
+    if isinstance(old, dict):
+        listed = old.get("commands")
+        if isinstance(listed, list):
+            before = [c for c in listed if isinstance(c, str)]
+        elif isinstance(old.get("command"), str):  # written before the history existed
+            before = [old["command"]]
     before = [c for c in before if c]
     return before if command in before or not command else [*before, command]
 

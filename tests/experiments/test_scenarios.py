@@ -239,6 +239,25 @@ def test_a_later_sitting_keeps_the_command_that_started_the_run(tiny_run, capsys
     assert (out / "report.md").read_text().count(f"`{later}`") == 1
 
 
+def test_the_command_history_survives_what_an_old_or_broken_scenario_json_holds(tmp_path):
+    from mjnav.experiments.runner import command_history
+
+    meta = tmp_path / "scenario.json"
+    assert command_history(tmp_path, "mjnav run a") == ["mjnav run a"]  # no file yet
+    assert command_history(tmp_path, "") == []
+    for text, expected in [
+        ('{"command": "mjnav run a"}', ["mjnav run a", "mjnav run b"]),  # before the history
+        ('{"commands": ["mjnav run a", "mjnav run b"]}', ["mjnav run a", "mjnav run b"]),
+        ('{"commands": "mjnav run a"}', ["mjnav run b"]),  # not a list: no history
+        ("null", ["mjnav run b"]),
+        ("{broken", ["mjnav run b"]),
+    ]:
+        meta.write_text(text)
+        assert command_history(tmp_path, "mjnav run b") == expected, text
+    meta.write_bytes(b"\xff\xfe")  # not UTF-8
+    assert command_history(tmp_path, "mjnav run b") == ["mjnav run b"]
+
+
 def test_a_run_with_other_settings_is_neither_skipped_nor_resumed(tiny_run, capsys):
     path, out = tiny_run
     before = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}

@@ -123,13 +123,35 @@ def test_the_block_null_keeps_what_samples_of_one_episode_share():
 
 
 def test_the_block_null_pairs_whole_episodes_in_order():
-    # Two episodes: each draw can only set one's X beside the other's Y, cycled or cut
-    # to its length: X 0,1,2 | 5,6 beside Y 5,6,5 | 0,1 (the pairing then is exact).
-    x, y, episodes = [0, 1, 2, 5, 6], [0, 1, 2, 5, 6], ["a", "a", "a", "b", "b"]
+    # Two episodes, their samples interleaved as a probe appends them step by step.
+    # Each draw can only set one's X beside the other's Y, in order, cycled or cut to its
+    # length. Repeated X values make the MI depend on which Y sits beside which X.
+    episodes = ["a", "b", "a", "b", "a"]  # a: samples 0, 2, 4; b: samples 1, 3
+    x, y = [0, 1, 0, 1, 1], [3, 7, 4, 8, 5]  # a's Y 3, 4, 5; b's Y 7, 8
     result = block_permutation_null(x, y, episodes, np.random.default_rng(0), draws=3)
     assert result is not None
-    expected = mutual_information([0, 1, 2, 5, 6], [5, 6, 5, 0, 1])
+    # a's X 0, 0, 1 beside b's Y 7, 8, 7 (cycled); b's X 1, 1 beside a's Y 3, 4 (cut).
+    expected = mutual_information([0, 0, 1, 1, 1], [7, 8, 7, 3, 4])
     assert result == pytest.approx((expected, expected))
+    assert expected != pytest.approx(mutual_information([0, 0, 1, 1, 1], [7, 7, 8, 3, 4]))
     assert block_permutation_null(x, y, ["a"] * 5, np.random.default_rng(0)) is None
     with pytest.raises(ValueError, match="5 x values, 5 y values and 4 block labels"):
         block_permutation_null(x, y, episodes[:4], np.random.default_rng(0))
+
+
+def test_the_block_null_matches_a_pairing_built_by_hand_on_interleaved_blocks():
+    rng = np.random.default_rng(3)
+    blocks = rng.integers(0, 7, 300)  # 7 episodes, interleaved
+    x, y = rng.integers(0, 3, 300), rng.integers(0, 4, 300)
+    cycle = np.random.default_rng(11).permutation(7)  # what derangement draws first
+    got = block_permutation_null(x, y, blocks, np.random.default_rng(11), draws=1)
+    assert got is not None
+    partner = np.empty(7, np.int64)
+    partner[cycle] = np.roll(cycle, 1)
+    assert (partner != np.arange(7)).all()
+    xs, ys = [], []
+    for b in range(7):
+        mine, theirs = np.flatnonzero(blocks == b), np.flatnonzero(blocks == partner[b])
+        xs += list(x[mine])
+        ys += [y[theirs[k % theirs.size]] for k in range(mine.size)]
+    assert got[0] == pytest.approx(mutual_information(xs, ys))
