@@ -132,6 +132,8 @@ done
 # (learners.evaluation.stats.block_permutation_null). The kept runs' probes were redone
 # the same way, by moving their analysis/probes.json aside and running again:
 #   for f in runs/paper_fig2_abstraction_8m/*/seed_*/analysis/probes.json; do mv "$f" "$f.old"; done
-#   mjnav run paper_fig2_abstraction_8m --eval-workers 1 --quiet   # and paper_fig4_relations_8m
-# and comm_control_corners_listening with its command above. scenario.json now keeps every
+#   mjnav run paper_fig2_abstraction_8m --eval-workers 1 --quiet --out runs/paper_fig2_abstraction_8m
+# (OMP_NUM_THREADS=1 beside training), the same for paper_fig4_relations_8m, and
+# comm_control_corners_listening with its command above (--eval-workers 1 --out
+# runs/comm_control_corners_listening). scenario.json now keeps every
 # distinct command a run has seen ("commands"); the report names the first.
