@@ -219,6 +219,24 @@ def _commands(command: str, commands: Sequence[str]) -> list[str]:
     return lines
 
 
+def write_run_report(run_dir: str | Path, title: str = "") -> Path:
+    """Write the report of a run directory from what its ``scenario.json`` says (name,
+    description, curves, bars, commands); ``title`` overrides the scenario's name. A
+    directory without ``scenario.json`` (``mjnav train``) gets the default curves."""
+    run_dir = Path(run_dir)
+    meta_path = run_dir / "scenario.json"
+    meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+    return write_report(
+        run_dir,
+        title=title or meta.get("name", run_dir.name),
+        description=meta.get("description", ""),
+        curves_metrics=meta.get("curves", ("reward", "timeout")),
+        bars=meta.get("bars", ()),
+        command=meta.get("command", ""),
+        commands=meta.get("commands", ()),
+    )
+
+
 def write_report(
     run_dir: str | Path,
     title: str = "",

@@ -440,14 +440,10 @@ def video_phase(scenario: Scenario, out: Path, seed: int, log) -> None:
 
 
 def report_phase(scenario: Scenario, out: Path) -> Path:
-    from mjnav.experiments.report import write_report
+    """The report of ``out``, from the ``scenario.json`` that ``run`` wrote there."""
+    from mjnav.experiments.report import write_run_report
 
-    meta = json.loads((out / "scenario.json").read_text())
-    return write_report(
-        out, title=scenario.name, description=scenario.header.description,
-        curves_metrics=scenario.report.curves, bars=scenario.report.bars,
-        command=meta.get("command", ""), commands=meta.get("commands", ()),
-    )  # fmt: skip
+    return write_run_report(out, title=scenario.name)
 
 
 def command_history(out: Path, command: str) -> list[str]:

@@ -163,6 +163,21 @@ def test_run_writes_every_phase(tiny_run):
         assert (out / "plots" / png).stat().st_size > 1000
 
 
+def test_report_command_writes_the_report_the_run_writes(tiny_run, capsys):
+    from mjnav.experiments.runner import report_phase
+
+    path, out = tiny_run
+    by_run = report_phase(load_scenario(path), out).read_text()
+    assert by_run.startswith("# tiny\n") and "two variants, one seed" in by_run
+    assert main(["report", str(out)]) == 0
+    assert (out / "report.md").read_text() == by_run
+    assert main(["report", str(out), "--title", "Renamed"]) == 0
+    renamed = (out / "report.md").read_text()
+    assert (
+        renamed.startswith("# Renamed\n") and renamed.split("\n", 1)[1] == by_run.split("\n", 1)[1]
+    )
+
+
 def test_report_command_keeps_the_videos_section(tiny_run, capsys):
     _, out = tiny_run
     (video,) = sorted((out / "videos").glob("*.mp4"))
