@@ -26,5 +26,9 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"run directory {str(run_dir)!r} does not exist")
     if not (run_dir / "scenario.json").exists() and not any(run_dir.glob("*/seed_*/metrics.csv")):
         raise UserError(f"{str(run_dir)!r} holds no scenario run (no */seed_*/metrics.csv)")
-    print(f"wrote {write_run_report(run_dir, title=args.title)}")
+    try:
+        path = write_run_report(run_dir, title=args.title)
+    except ValueError as err:  # scenario.json not JSON, not UTF-8, or not an object
+        raise UserError(f"cannot read the run's scenario.json: {err}") from None
+    print(f"wrote {path}")
     return 0

@@ -223,9 +223,12 @@ def write_run_report(run_dir: str | Path, title: str = "") -> Path:
     """Write the report of a run directory from what its ``scenario.json`` says (name,
     description, curves, bars, commands); ``title`` overrides the scenario's name. A
     directory without ``scenario.json`` (``mjnav train``) gets the default curves."""
+    from mjnav.experiments.verdicts import read_meta
+
     run_dir = Path(run_dir)
-    meta_path = run_dir / "scenario.json"
-    meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+    meta = read_meta(run_dir)
+    if not isinstance(meta, dict):
+        raise ValueError(f"{str(run_dir / 'scenario.json')!r} holds {meta!r}, not a JSON object")
     return write_report(
         run_dir,
         title=title or meta.get("name", run_dir.name),

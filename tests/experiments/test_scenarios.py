@@ -164,11 +164,22 @@ def test_run_writes_every_phase(tiny_run):
 
 
 def test_report_command_writes_the_report_the_run_writes(tiny_run, capsys):
+    from mjnav.experiments.report import write_report
     from mjnav.experiments.runner import report_phase
 
     path, out = tiny_run
-    by_run = report_phase(load_scenario(path), out).read_text()
+    scenario = load_scenario(path)
+    meta = json.loads((out / "scenario.json").read_text())
+    by_run = report_phase(scenario, out).read_text()
+    # What the run's report was built from before it read scenario.json: the scenario.
+    from_scenario = write_report(
+        out, title=scenario.name, description=scenario.header.description,
+        curves_metrics=scenario.report.curves, bars=scenario.report.bars,
+        command=meta["command"], commands=meta["commands"],
+    ).read_text()  # fmt: skip
+    assert by_run == from_scenario
     assert by_run.startswith("# tiny\n") and "two variants, one seed" in by_run
+    assert "(plots/bars_grid.png)" in by_run and "(plots/curve_timeout.png)" in by_run
     assert main(["report", str(out)]) == 0
     assert (out / "report.md").read_text() == by_run
     assert main(["report", str(out), "--title", "Renamed"]) == 0
@@ -176,6 +187,16 @@ def test_report_command_writes_the_report_the_run_writes(tiny_run, capsys):
     assert (
         renamed.startswith("# Renamed\n") and renamed.split("\n", 1)[1] == by_run.split("\n", 1)[1]
     )
+    assert main(["report", str(out)]) == 0  # the fixture's report as the run wrote it
+
+
+def test_report_command_names_a_broken_scenario_json_in_one_line(tmp_path, capsys):
+    for text in ("null", "[1, 2]", "{not json"):
+        (tmp_path / "scenario.json").write_text(text)
+        assert main(["report", str(tmp_path)]) == 2
+        err = capsys.readouterr().err
+        assert "scenario.json" in err and "Traceback" not in err
+        assert len(err.strip().splitlines()) == 1
 
 
 def test_report_command_keeps_the_videos_section(tiny_run, capsys):
