@@ -227,8 +227,6 @@ def write_run_report(run_dir: str | Path, title: str = "") -> Path:
 
     run_dir = Path(run_dir)
     meta = read_meta(run_dir)
-    if not isinstance(meta, dict):
-        raise ValueError(f"{str(run_dir / 'scenario.json')!r} holds {meta!r}, not a JSON object")
     return write_report(
         run_dir,
         title=title or meta.get("name", run_dir.name),

@@ -306,5 +306,10 @@ def completeness(run_dir: Path, meta: dict[str, Any]) -> tuple[list[str], int]:
 
 
 def read_meta(run_dir: Path) -> dict[str, Any]:
+    """A run directory's ``scenario.json`` (``{}`` where there is none); a ``ValueError``
+    where it is not JSON, not UTF-8 or not a JSON object."""
     path = run_dir / "scenario.json"
-    return json.loads(path.read_text()) if path.exists() else {}
+    meta = json.loads(path.read_text()) if path.exists() else {}
+    if not isinstance(meta, dict):
+        raise ValueError(f"{str(path)!r} holds {meta!r}, not a JSON object")
+    return meta
