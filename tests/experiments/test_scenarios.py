@@ -197,6 +197,11 @@ def test_report_command_names_a_broken_scenario_json_in_one_line(tmp_path, capsy
         err = capsys.readouterr().err
         assert "scenario.json" in err and "Traceback" not in err
         assert len(err.strip().splitlines()) == 1
+    (tmp_path / "scenario.json").unlink()
+    (tmp_path / "scenario.json").mkdir()  # unreadable as a file, even for root
+    assert main(["report", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "scenario.json" in err and "cannot be read" in err and "Traceback" not in err
 
 
 def test_report_command_keeps_the_videos_section(tiny_run, capsys):
