@@ -20,7 +20,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from mjnav.experiments.report import write_run_report
-    from mjnav.experiments.verdicts import RunMetaError
+    from mjnav.experiments.verdicts import RunFileError
 
     run_dir = Path(args.run_dir)
     if not run_dir.is_dir():
@@ -29,7 +29,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"{str(run_dir)!r} holds no scenario run (no */seed_*/metrics.csv)")
     try:
         path = write_run_report(run_dir, title=args.title)
-    except RunMetaError as err:  # only scenario.json's own errors; others are bugs
-        raise UserError(f"cannot read the run's scenario.json: {err}") from None
+    except RunFileError as err:  # a damaged run file, named; other errors are bugs
+        raise UserError(f"cannot read the run: {err}") from None
     print(f"wrote {path}")
     return 0

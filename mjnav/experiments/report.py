@@ -28,6 +28,8 @@ from typing import Any
 
 import numpy as np
 
+from mjnav.experiments.verdicts import RunFileError
+
 FRACTIONS = ("timeout", "team_success", "agent_success", "spl")
 """Metrics bounded by [0, 1]: their curves' shaded intervals are clipped to it (two seeds'
 t-interval easily reaches past 1)."""
@@ -55,6 +57,9 @@ def read_curves(run_dir: Path) -> dict[str, dict[int, list[dict[str, float]]]]:
         variant, seed = path.parts[-3], int(path.parts[-2].removeprefix("seed_"))
         with path.open(newline="") as f:
             rows = [{k: _float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+        for line, row in enumerate(rows, start=2):  # line 1 is the header
+            if not math.isfinite(row.get("step", math.nan)):
+                raise RunFileError(f"{str(path)!r} line {line}: no step number (a damaged file?)")
         if rows:
             curves[variant][seed] = rows
             if (path.parent / "train_done.json").exists():
@@ -68,7 +73,10 @@ def read_evals(run_dir: Path) -> dict[str, dict[str, dict[int, dict[str, Any]]]]
     evals: dict[str, dict[str, dict[int, dict[str, Any]]]] = defaultdict(lambda: defaultdict(dict))
     for path in sorted(run_dir.glob("*/seed_*/eval/*.json")):
         variant, seed = path.parts[-4], int(path.parts[-3].removeprefix("seed_"))
-        evals[path.stem][variant][seed] = json.loads(path.read_text())
+        try:
+            evals[path.stem][variant][seed] = json.loads(path.read_text())
+        except ValueError as err:  # JSONDecodeError and UnicodeDecodeError
+            raise RunFileError(f"{str(path)!r} is not UTF-8 JSON: {err}") from err
     return {k: dict(v) for k, v in evals.items()}
 
 

@@ -305,14 +305,15 @@ def completeness(run_dir: Path, meta: dict[str, Any]) -> tuple[list[str], int]:
     return lines + [""], complete_upto
 
 
-class RunMetaError(ValueError):
-    """A run directory's ``scenario.json`` cannot be read, is not JSON, not UTF-8 or not
-    a JSON object (``read_meta``)."""
+class RunFileError(ValueError):
+    """A file of a run directory cannot be read or is malformed: ``scenario.json``
+    (``read_meta``), a ``metrics.csv`` (``report.read_curves``) or an evaluation's JSON
+    (``report.read_evals``). The message names the file."""
 
 
 def read_meta(run_dir: Path) -> dict[str, Any]:
     """A run directory's ``scenario.json`` (``{}`` where there is none); a
-    ``RunMetaError`` where it cannot be read (e.g. it is a directory), is not UTF-8, not
+    ``RunFileError`` where it cannot be read (e.g. it is a directory), is not UTF-8, not
     JSON or not a JSON object."""
     path = run_dir / "scenario.json"
     if not path.exists():
@@ -320,9 +321,9 @@ def read_meta(run_dir: Path) -> dict[str, Any]:
     try:
         meta = json.loads(path.read_text())
     except OSError as err:
-        raise RunMetaError(f"{str(path)!r} cannot be read: {err.strerror or err}") from err
+        raise RunFileError(f"{str(path)!r} cannot be read: {err.strerror or err}") from err
     except ValueError as err:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
-        raise RunMetaError(f"{str(path)!r} is not UTF-8 JSON: {err}") from err
+        raise RunFileError(f"{str(path)!r} is not UTF-8 JSON: {err}") from err
     if not isinstance(meta, dict):
-        raise RunMetaError(f"{str(path)!r} holds {meta!r}, not a JSON object")
+        raise RunFileError(f"{str(path)!r} holds {meta!r}, not a JSON object")
     return meta

@@ -204,6 +204,26 @@ def test_report_command_names_a_broken_scenario_json_in_one_line(tmp_path, capsy
     assert "scenario.json" in err and "cannot be read" in err and "Traceback" not in err
 
 
+def test_report_command_names_a_damaged_metrics_csv_or_eval_json_in_one_line(tmp_path, capsys):
+    seed = tmp_path / "v" / "seed_0"
+    seed.mkdir(parents=True)
+    (seed / "metrics.csv").write_text("step,reward\n1000,0.5\n2000,0.7\nx00,0.9\n")
+    assert main(["report", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "metrics.csv" in err and "line 4" in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
+    (seed / "metrics.csv").write_text("step,reward\n1000,0.5\n2000,0.7\n")
+    (seed / "eval").mkdir()
+    (seed / "eval" / "density_0.15.json").write_text('{"metrics": {"reward": ')
+    assert main(["report", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "density_0.15.json" in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
+    (seed / "eval" / "density_0.15.json").unlink()
+    assert main(["report", str(tmp_path)]) == 0  # the mended run reports
+    assert "wrote" in capsys.readouterr().out
+
+
 def test_report_command_keeps_the_videos_section(tiny_run, capsys):
     _, out = tiny_run
     (video,) = sorted((out / "videos").glob("*.mp4"))
