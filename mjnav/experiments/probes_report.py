@@ -31,7 +31,13 @@ import numpy as np
 
 from learners.evaluation.stats import bootstrap_difference
 from mjnav.experiments.report import first_meta
-from mjnav.experiments.verdicts import DRAWS, comparison_rng, episode_values, paired
+from mjnav.experiments.verdicts import (
+    DRAWS,
+    comparison_rng,
+    episode_values,
+    paired,
+    read_run_json,
+)
 from mjnav.world.config import ConfigError, NavConfig
 
 DROP_METRICS = ("team_success", "reward", "spl")
@@ -42,7 +48,7 @@ def read_probes(run_dir: Path) -> dict[str, dict[int, dict[str, Any]]]:
     out: dict[str, dict[int, dict[str, Any]]] = {}
     for path in sorted(run_dir.glob("*/seed_*/analysis/probes.json")):
         variant, seed = path.parts[-4], int(path.parts[-3].removeprefix("seed_"))
-        out.setdefault(variant, {})[seed] = json.loads(path.read_text())
+        out.setdefault(variant, {})[seed] = read_run_json(path)
     return out
 
 

@@ -18,7 +18,6 @@ seed it is that seed's mean ± its per-episode 95% interval.
 from __future__ import annotations
 
 import csv
-import json
 import math
 import platform
 from collections import defaultdict
@@ -28,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from mjnav.experiments.verdicts import RunFileError
+from mjnav.experiments.verdicts import RunFileError, read_run_json
 
 FRACTIONS = ("timeout", "team_success", "agent_success", "spl")
 """Metrics bounded by [0, 1]: their curves' shaded intervals are clipped to it (two seeds'
@@ -73,10 +72,7 @@ def read_evals(run_dir: Path) -> dict[str, dict[str, dict[int, dict[str, Any]]]]
     evals: dict[str, dict[str, dict[int, dict[str, Any]]]] = defaultdict(lambda: defaultdict(dict))
     for path in sorted(run_dir.glob("*/seed_*/eval/*.json")):
         variant, seed = path.parts[-4], int(path.parts[-3].removeprefix("seed_"))
-        try:
-            evals[path.stem][variant][seed] = json.loads(path.read_text())
-        except ValueError as err:  # JSONDecodeError and UnicodeDecodeError
-            raise RunFileError(f"{str(path)!r} is not UTF-8 JSON: {err}") from err
+        evals[path.stem][variant][seed] = read_run_json(path)
     return {k: dict(v) for k, v in evals.items()}
 
 
@@ -353,7 +349,7 @@ def _budget(run_dir: Path) -> list[str]:
     configs = sorted(run_dir.glob("*/seed_*/config.json"))
     if not configs:
         return []
-    data = json.loads(configs[0].read_text())
+    data = read_run_json(configs[0])
     train = data.get("a3c") or data.get("train") or {}
     keys = [k for k in ("total_steps", "workers", "envs_per_worker", "t_max", "lr") if k in train]
     budget = ", ".join(f"{k} {train[k]}" for k in keys)

@@ -307,8 +307,20 @@ def completeness(run_dir: Path, meta: dict[str, Any]) -> tuple[list[str], int]:
 
 class RunFileError(ValueError):
     """A file of a run directory cannot be read or is malformed: ``scenario.json``
-    (``read_meta``), a ``metrics.csv`` (``report.read_curves``) or an evaluation's JSON
-    (``report.read_evals``). The message names the file."""
+    (``read_meta``), a ``metrics.csv`` (``report.read_curves``) or a JSON file the report
+    reads (``read_run_json``). The message names the file."""
+
+
+def read_run_json(path: Path) -> Any:
+    """A run directory's JSON file (scenario.json, config.json, an evaluation, probes); a
+    ``RunFileError`` naming it where it cannot be read (e.g. it is a directory) or is not
+    UTF-8 JSON."""
+    try:
+        return json.loads(path.read_text())
+    except OSError as err:
+        raise RunFileError(f"{str(path)!r} cannot be read: {err.strerror or err}") from err
+    except ValueError as err:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        raise RunFileError(f"{str(path)!r} is not UTF-8 JSON: {err}") from err
 
 
 def read_meta(run_dir: Path) -> dict[str, Any]:
@@ -318,12 +330,7 @@ def read_meta(run_dir: Path) -> dict[str, Any]:
     path = run_dir / "scenario.json"
     if not path.exists():
         return {}
-    try:
-        meta = json.loads(path.read_text())
-    except OSError as err:
-        raise RunFileError(f"{str(path)!r} cannot be read: {err.strerror or err}") from err
-    except ValueError as err:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
-        raise RunFileError(f"{str(path)!r} is not UTF-8 JSON: {err}") from err
+    meta = read_run_json(path)
     if not isinstance(meta, dict):
         raise RunFileError(f"{str(path)!r} holds {meta!r}, not a JSON object")
     return meta
