@@ -4,8 +4,9 @@ The parent process owns the global models (one ``AgentPolicy`` per agent, in sha
 memory) and a ``SharedAdam``; W worker processes (``spawn`` start method, one torch
 thread each, ``learners.training.worker``) update them asynchronously. The run's
 bookkeeping (progress bar, TensorBoard, periodic evaluations into ``metrics.csv``,
-checkpoints every ``checkpoint_every_s`` seconds and at the end, resuming, the
-wall-clock budget) is the shared supervisor's, ``learners.training.supervisor``, as for
+checkpoints every ``checkpoint_every_s`` seconds, at the end and when interrupted
+(``KeyboardInterrupt``: the workers stop first, then the checkpoint is written), resuming,
+the wall-clock budget) is the shared supervisor's, ``learners.training.supervisor``, as for
 the Ray trainer. Here ``ProcessWorkers`` starts, watches and restarts the worker
 processes: one that dies (or reports nothing for ``worker_timeout_s``) is restarted, up
 to ``max_restarts`` times in all; past that, training stops with a ``TrainingError``
@@ -142,10 +143,15 @@ def train(
     """
     with open_run(spec, run_dir) as (state, writer):
         workers = ProcessWorkers(state)
+        loop = RunLoop(state, writer, quiet, "a3c")
         try:
             for rank in range(spec.a3c.workers):
                 workers.start(rank)
-            return supervise(state, workers, RunLoop(state, writer, quiet, "a3c"), on_update)
+            return supervise(state, workers, loop, on_update)
+        except KeyboardInterrupt:  # Ctrl-C, or SIGTERM under the CLI: stop, checkpoint, re-raise
+            workers.shutdown()
+            loop.interrupted()
+            raise
         finally:
             workers.shutdown()
 

@@ -362,8 +362,13 @@ def train(
     try:
         with open_run(spec, run_dir, make_optimizer=learner_adam) as (state, writer):
             learner = RayLearner(state, options)
+            loop = RunLoop(state, writer, quiet, "a3c-ray")
             try:
-                return learn(state, learner, RunLoop(state, writer, quiet, "a3c-ray"), on_update)
+                return learn(state, learner, loop, on_update)
+            except KeyboardInterrupt:  # the actors stop, then the checkpoint is written
+                learner.shutdown()
+                loop.interrupted()
+                raise
             finally:
                 learner.shutdown()
     finally:

@@ -225,6 +225,17 @@ class RunLoop:
             save(self.state)
             self.last_checkpoint = time.monotonic()
 
+    def interrupted(self) -> None:
+        """Checkpoint the run as it stands (called once its workers have stopped, after
+        Ctrl-C or SIGTERM), so that resuming loses nothing that was counted."""
+        self.bar.close()
+        c = self.state.counters
+        save(self.state)
+        tqdm.write(
+            f"interrupted at step {c.step:,} ({c.wall_seconds:.0f} s trained): checkpoint "
+            f"saved in {self.state.run_dir}; the same command resumes from it"
+        )
+
     def finish(self) -> dict[str, Any]:
         """The last evaluation (made now unless one was made at this step) and checkpoint."""
         self.bar.close()

@@ -23,12 +23,16 @@ policy keep learning.
 Reports go to the parent through this worker's own pipe (one writer per pipe, so a
 worker killed mid-write can block no other): ``("update", rank, payload)`` after every
 update (steps taken, finished episodes, losses), ``("error", rank, traceback)`` when
-the worker fails, just before it exits with code 1.
+the worker fails, just before it exits with code 1. A worker ignores SIGINT (the parent
+stops it through ``stop``) and exits quietly with code 1 when its pipe is broken (the
+parent is gone).
 """
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
+import signal
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -356,10 +360,16 @@ def worker_main(
     the budget spent) and ``stop`` are lock-free shared values that only the parent
     writes; ``conn`` is this worker's end of a pipe.
     """
+    # Ctrl-C reaches the whole process group: the parent alone decides, by setting
+    # ``stop``, so that it can checkpoint after its workers have ended their update.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         run_worker(rank, seed, spec, shared, optimizer, steps, stop, conn, progress)
+    except (BrokenPipeError, ConnectionResetError, EOFError):
+        raise SystemExit(1) from None  # the parent is gone: no one to report to
     except Exception:
-        conn.send(("error", rank, traceback.format_exc()))
+        with contextlib.suppress(OSError):
+            conn.send(("error", rank, traceback.format_exc()))
         raise SystemExit(1) from None
 
 

@@ -256,7 +256,9 @@ def run_jobs(jobs: Sequence[Job], workers: int, log: Callable[[str], None]) -> N
     """Run ``jobs`` here one by one, or in ``workers`` spawned processes (one torch thread
     each); each job logs its label when it starts here or is queued, and its wall time
     when it ends. A failing job stops the rest (those done are written, and skipped when
-    the run resumes) and its error is raised here."""
+    the run resumes) and its error is raised here. Ctrl-C or SIGTERM (a KeyboardInterrupt
+    here) ends the worker processes at once: the jobs they had not finished are lost and
+    run again on resuming."""
     if workers == 1 or len(jobs) <= 1:
         for job in jobs:
             log(job.label)
@@ -278,13 +280,20 @@ def run_jobs(jobs: Sequence[Job], workers: int, log: Callable[[str], None]) -> N
             done, pending = wait(pending, return_when=FIRST_EXCEPTION)
             for future in done:
                 _finished(log, futures[future], future.result())  # raises a job's error here
+    except KeyboardInterrupt:  # SIGTERM reached this process alone: do not wait on the jobs
+        for proc in multiprocessing.active_children():
+            proc.terminate()
+        raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _worker_init() -> None:
+    import signal
+
     import torch
 
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C: the parent ends the pool
     torch.set_num_threads(1)
 
 

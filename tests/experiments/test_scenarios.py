@@ -1,12 +1,20 @@
 """Scenario files, the mjnav commands end to end on a tiny budget, and resuming a run."""
 
 import json
+import multiprocessing as mp
+import os
+import signal
+import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
 
+from learners.training.checkpoint import load_checkpoint
 from mjnav.cli import main
+from mjnav.experiments.runner import Job, run_jobs
 from mjnav.experiments.scenario import SCENARIO_DIR, load_scenario
 from mjnav.world.config import ConfigError
 
@@ -436,6 +444,51 @@ def test_train_stops_on_its_wall_clock_budget(tmp_path, capsys):
     assert int(last[header.index("step")]) < 100_000_000
     assert main(["train", str(path), "--minutes", "-1", "--out", str(out)]) == 2
     assert "--minutes must be positive" in capsys.readouterr().err
+
+
+def test_a_killed_train_command_checkpoints_and_says_so_in_one_line(tmp_path):
+    """``kill`` (SIGTERM) mid-training: the workers stop, the counted steps are
+    checkpointed, the command exits with 143 and one line, and the run resumes."""
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY)
+    out = tmp_path / "killed"
+    args = [sys.executable, "-m", "mjnav", "train", str(path), "--variant", "none",
+            "--total-steps", "100000000", "--out", str(out), "--quiet"]  # fmt: skip
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 120
+        while not (out / "metrics.csv").exists():  # the first evaluation, at 30 steps
+            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGTERM)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 143, stderr
+    assert "Traceback" not in stderr and stderr.strip() == "mjnav train: terminated (SIGTERM)"
+    step = load_checkpoint(out / "checkpoint.pt")["counters"]["step"]
+    assert step >= 30 and f"interrupted at step {step:,}" in stdout
+    assert main(["train", str(path), "--variant", "none", "--total-steps", str(step + 10),
+                 "--out", str(out), "--quiet"]) == 0  # fmt: skip
+
+
+def test_an_interrupted_job_pool_ends_its_workers_at_once():
+    """A KeyboardInterrupt that reached the parent alone (as SIGTERM does) does not wait
+    for the jobs in the worker processes."""
+    jobs = [Job(f"[eval] sleep {i}", time.sleep, (120.0,)) for i in range(3)]
+    log: list[str] = []
+    start = time.monotonic()
+    timer = threading.Timer(3.0, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_jobs(jobs, workers=2, log=log.append)
+    finally:
+        timer.cancel()
+    assert time.monotonic() - start < 60 and mp.active_children() == []
+    assert len(log) == 3 and not any("finished" in line for line in log)
 
 
 def test_overrides_replace_base_values_and_are_checked(tmp_path):

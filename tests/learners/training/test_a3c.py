@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import multiprocessing as mp
 import os
 import signal
 
@@ -72,6 +73,32 @@ def test_a_killed_worker_is_restarted_when_allowed(tmp_path):
     row = train(tiny_spec(max_restarts=1), tmp_path, quiet=True, on_update=kill_worker_once)
     assert row["step"] >= 400
     assert load_checkpoint(tmp_path / "checkpoint.pt")["counters"]["restarts"] == 1
+
+
+def interrupt_after(updates: int):
+    """An ``on_update`` hook that raises KeyboardInterrupt (Ctrl-C) at its ``updates``-th call."""
+    calls: list[int] = []
+
+    def hook(workers) -> None:
+        calls.append(1)
+        if len(calls) == updates:
+            raise KeyboardInterrupt
+
+    return hook
+
+
+def test_an_interrupted_run_stops_its_workers_checkpoints_and_resumes(tmp_path, capsys):
+    spec = tiny_spec(total_steps=100_000, eval_every=100_000)  # no periodic checkpoint
+    with pytest.raises(KeyboardInterrupt):
+        train(spec, tmp_path, quiet=True, on_update=interrupt_after(3))
+    assert mp.active_children() == []  # the workers were stopped, not left running
+    saved = load_checkpoint(tmp_path / "checkpoint.pt")["counters"]
+    assert saved["step"] == 3 * 2 * 20 and saved["updates"] == 3  # 3 updates × envs × t_max
+    assert saved["wall_seconds"] > 0
+    assert "interrupted at step 120" in capsys.readouterr().out
+    row = train(tiny_spec(total_steps=200, eval_every=200), tmp_path, quiet=True)
+    resumed = load_checkpoint(tmp_path / "checkpoint.pt")["counters"]
+    assert row["step"] == resumed["step"] == 200 and resumed["generation"] == 1
 
 
 def test_an_incompatible_run_directory_is_refused(tmp_path):

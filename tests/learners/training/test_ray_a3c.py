@@ -111,6 +111,24 @@ def test_a_killed_actor_past_max_restarts_stops_training_naming_it(tmp_path):
         train(tiny_spec(total_steps=4000), tmp_path, quiet=True, on_update=kill_actor_once([]))
 
 
+def test_an_interrupted_ray_run_kills_its_actors_and_checkpoints_what_it_applied(tmp_path):
+    applied: list = []
+
+    def interrupt(learner) -> None:  # Ctrl-C after the third gradient
+        applied.append(learner)
+        if len(applied) == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(tiny_spec(total_steps=4000, eval_every=4000), tmp_path, quiet=True,
+              on_update=interrupt)  # fmt: skip
+    assert applied[-1].actors == {}  # every actor killed
+    saved = counters(tmp_path)
+    assert saved["step"] == 3 * PER_TASK and saved["updates"] == 3
+    row = train(tiny_spec(total_steps=200), tmp_path, quiet=True)  # resumes from it
+    assert row["step"] == counters(tmp_path)["step"] >= 200
+
+
 def test_a_ray_run_resumes_on_the_local_backend_and_back(tmp_path):
     train(tiny_spec(), tmp_path, quiet=True)
     assert counters(tmp_path)["updates"] == 5
