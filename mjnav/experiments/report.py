@@ -27,7 +27,13 @@ from typing import Any
 
 import numpy as np
 
-from mjnav.experiments.verdicts import RunFileError, read_run_json
+from mjnav.experiments.verdicts import (
+    RunFileError,
+    claims_section,
+    completeness,
+    read_meta,
+    read_run_json,
+)
 
 FRACTIONS = ("timeout", "team_success", "agent_success", "spl")
 """Metrics bounded by [0, 1]: their curves' shaded intervals are clipped to it (two seeds'
@@ -227,8 +233,6 @@ def write_run_report(run_dir: str | Path, title: str = "") -> Path:
     """Write the report of a run directory from what its ``scenario.json`` says (name,
     description, curves, bars, commands); ``title`` overrides the scenario's name. A
     directory without ``scenario.json`` (``mjnav train``) gets the default curves."""
-    from mjnav.experiments.verdicts import read_meta
-
     run_dir = Path(run_dir)
     meta = read_meta(run_dir)
     return write_report(
@@ -239,6 +243,7 @@ def write_run_report(run_dir: str | Path, title: str = "") -> Path:
         bars=meta.get("bars", ()),
         command=meta.get("command", ""),
         commands=meta.get("commands", ()),
+        meta=meta,
     )
 
 
@@ -251,12 +256,14 @@ def write_report(
     command: str = "",
     extra: str = "",
     commands: Sequence[str] = (),
+    meta: dict[str, Any] | None = None,
 ) -> Path:
     """Write ``report.md`` and ``plots/`` for a run directory; returns the report's path.
 
     ``commands``: every distinct command that ran in it, first use first
     (``mjnav.experiments.runner.command_history``); the report names the first as the
-    command and the others as later sittings. Without it, ``command`` alone."""
+    command and the others as later sittings. Without it, ``command`` alone. ``meta``: the
+    run's ``scenario.json`` (``verdicts.read_meta``), read here when not given."""
     run_dir = Path(run_dir)
     curves, evals = read_curves(run_dir), read_evals(run_dir)
     lines = [f"# {title or run_dir.name}", ""]
@@ -270,9 +277,8 @@ def write_report(
     ]
     lines += _budget(run_dir)
     from mjnav.experiments.probes_report import abstraction_section, channel_section, read_probes
-    from mjnav.experiments.verdicts import claims_section, completeness, read_meta
 
-    meta = read_meta(run_dir)
+    meta = read_meta(run_dir) if meta is None else meta
     seeds_lines, complete = completeness(run_dir, meta)
     lines += seeds_lines
     lines += claims_section(meta, curves, evals, complete)
