@@ -350,6 +350,10 @@ def rollout_gradients(
     return rollout, losses
 
 
+class ParentGone(Exception):
+    """The pipe to the parent is broken: the trainer was killed."""
+
+
 def worker_main(
     rank: int, seed: int, spec: TrainSpec, shared: nn.ModuleList, optimizer: SharedAdam,
     steps: Any, stop: Any, conn: Any, progress: Any,
@@ -365,8 +369,8 @@ def worker_main(
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         run_worker(rank, seed, spec, shared, optimizer, steps, stop, conn, progress)
-    except (BrokenPipeError, ConnectionResetError, EOFError):
-        raise SystemExit(1) from None  # the parent is gone: no one to report to
+    except ParentGone:
+        raise SystemExit(1) from None  # no one to report to, or to train for
     except Exception:
         with contextlib.suppress(OSError):
             conn.send(("error", rank, traceback.format_exc()))
@@ -399,6 +403,9 @@ def run_worker(
         taken = spec.a3c.t_max * env.num_envs
         payload = {"steps": taken, "updates": updates, "episodes": rollout.episodes,
                    "losses": losses}  # fmt: skip
-        conn.send(("update", rank, payload))
+        try:
+            conn.send(("update", rank, payload))
+        except (BrokenPipeError, ConnectionResetError) as exc:
+            raise ParentGone from exc
     if hasattr(env, "close"):  # MuJoCo envs close their renderers in this process
         env.close()

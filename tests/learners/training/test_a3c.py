@@ -14,7 +14,7 @@ from learners.training.a3c import train
 from learners.training.checkpoint import load_checkpoint
 from learners.training.config import A3CConfig, TrainSpec
 from learners.training.supervisor import TrainingError, build, save
-from learners.training.worker import collect, start_worker
+from learners.training.worker import collect, start_worker, worker_main
 from mjnav.world.config import NavConfig
 
 TINY_POLICY = {"hidden": 8, "encoder_layers": 2, "core_size": 16, "head_hidden": 8}
@@ -99,6 +99,22 @@ def test_an_interrupted_run_stops_its_workers_checkpoints_and_resumes(tmp_path, 
     row = train(tiny_spec(total_steps=200, eval_every=200), tmp_path, quiet=True)
     resumed = load_checkpoint(tmp_path / "checkpoint.pt")["counters"]
     assert row["step"] == resumed["step"] == 200 and resumed["generation"] == 1
+
+
+def test_a_worker_whose_trainer_is_gone_exits_with_code_1_and_no_second_error(tmp_path):
+    spec = tiny_spec()
+    state = build(spec, tmp_path)
+    reader, writer = mp.Pipe(duplex=False)
+    reader.close()  # the parent's end: as if the trainer had been killed
+    steps, stop = mp.Value("q", 0, lock=False), mp.Value("b", 0, lock=False)
+    progress = mp.Value("d", 0.0, lock=False)
+    previous = signal.getsignal(signal.SIGINT)  # worker_main ignores SIGINT
+    try:
+        with pytest.raises(SystemExit) as ended:  # not a BrokenPipeError from its report
+            worker_main(0, 0, spec, state.models, state.optimizer, steps, stop, writer, progress)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert ended.value.code == 1
 
 
 def test_an_incompatible_run_directory_is_refused(tmp_path):
