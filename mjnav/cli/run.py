@@ -14,7 +14,8 @@ from mjnav.world.errors import UserError
 NAME = "run"
 HELP = (
     "Run every phase of a scenario (train each variant and seed, evaluate, video, report); "
-    "rerunning skips what is done and resumes interrupted training."
+    "rerunning skips what is done and resumes interrupted training (Ctrl-C or SIGTERM "
+    "checkpoints the run being trained)."
 )
 
 

@@ -14,7 +14,8 @@ from mjnav.world.errors import UserError
 NAME = "train"
 HELP = (
     "Train one variant and seed of a scenario file with A3C (or PPO: --set "
-    "train.algorithm=ppo); a run directory that holds a checkpoint resumes from it."
+    "train.algorithm=ppo); a run directory that holds a checkpoint resumes from it; Ctrl-C "
+    "or SIGTERM checkpoints before exiting."
 )
 
 
