@@ -144,16 +144,10 @@ def train(
     with open_run(spec, run_dir) as (state, writer):
         workers = ProcessWorkers(state)
         loop = RunLoop(state, writer, quiet, "a3c")
-        try:
+        with loop.stopping(workers.shutdown):  # and checkpoints when interrupted
             for rank in range(spec.a3c.workers):
                 workers.start(rank)
             return supervise(state, workers, loop, on_update)
-        except KeyboardInterrupt:  # Ctrl-C, or SIGTERM under the CLI: stop, checkpoint, re-raise
-            workers.shutdown()
-            loop.interrupted()
-            raise
-        finally:
-            workers.shutdown()
 
 
 def supervise(

@@ -363,14 +363,8 @@ def train(
         with open_run(spec, run_dir, make_optimizer=learner_adam) as (state, writer):
             learner = RayLearner(state, options)
             loop = RunLoop(state, writer, quiet, "a3c-ray")
-            try:
+            with loop.stopping(learner.shutdown):  # and checkpoints when interrupted
                 return learn(state, learner, loop, on_update)
-            except KeyboardInterrupt:  # the actors stop, then the checkpoint is written
-                learner.shutdown()
-                loop.interrupted()
-                raise
-            finally:
-                learner.shutdown()
     finally:
         if started:
             require_ray().shutdown()

@@ -225,16 +225,27 @@ class RunLoop:
             save(self.state)
             self.last_checkpoint = time.monotonic()
 
-    def interrupted(self) -> None:
-        """Checkpoint the run as it stands (called once its workers have stopped, after
-        Ctrl-C or SIGTERM), so that resuming loses nothing that was counted."""
-        self.bar.close()
-        c = self.state.counters
-        save(self.state)
-        tqdm.write(
-            f"interrupted at step {c.step:,} ({c.wall_seconds:.0f} s trained): checkpoint "
-            f"saved in {self.state.run_dir}; the same command resumes from it"
-        )
+    @contextmanager
+    def stopping(self, stop: Callable[[], None]) -> Iterator[None]:
+        """Run the trainer's loop inside: ``stop()`` ends its workers on the way out; after a
+        KeyboardInterrupt (Ctrl-C, or SIGTERM under the CLI) the run is then checkpointed as
+        it stands, so that resuming loses nothing that was counted, and the interrupt goes on."""
+        interrupted = False
+        try:
+            yield
+        except KeyboardInterrupt:
+            interrupted = True
+            raise
+        finally:
+            stop()
+            if interrupted:
+                self.bar.close()
+                c = self.state.counters
+                save(self.state)
+                tqdm.write(
+                    f"interrupted at step {c.step:,} ({c.wall_seconds:.0f} s trained): "
+                    f"checkpoint saved in {self.state.run_dir}; the same command resumes from it"
+                )
 
     def finish(self) -> dict[str, Any]:
         """The last evaluation (made now unless one was made at this step) and checkpoint."""
