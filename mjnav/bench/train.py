@@ -134,14 +134,16 @@ def main(argv: list[str] | None = None) -> None:
     if args.preset and args.backend != "mujoco":
         parser.error(f"--preset needs --backend mujoco, got --backend {args.backend}")
     physics = {"preset": args.preset} if args.preset else None
+    chosen = [case for case in cases() if not args.only or args.only in case.name]
+    if not chosen:
+        names = "; ".join(case.name for case in cases())
+        parser.error(f"--only {args.only!r} matches no case; the cases are: {names}")
     threads = torch.get_num_threads()
     where = args.backend + (f" ({args.preset} preset)" if args.preset else "")
     print(f"training throughput, {where} backend, {args.seconds:.0f} s of training per "
           f"policy; env and forward rates on one process / one thread")  # fmt: skip
     print(f"{'policy':<34} {'workers':>7} {'train loop':>12} {'env only':>12} {'forward only':>13}")
-    for case in cases():
-        if args.only and args.only not in case.name:
-            continue
+    for case in chosen:
         rate, workers = loop_rate(case, args.seconds, args.backend, physics)
         torch.set_num_threads(1)
         env = env_rate(case, min(3.0, args.seconds), args.backend, physics)

@@ -60,3 +60,13 @@ def test_signal_benchmark_runs_every_gradient_path_and_rejects_bad_bits(capsys):
     assert info.value.code == 2
     err = capsys.readouterr().err
     assert "bits=1" in err and "Traceback" not in err
+
+
+def test_a_train_benchmark_filter_that_matches_nothing_names_the_cases_before_training(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["bench", "train", "--only", "no abstraction"])
+    assert info.value.code == 2
+    captured = capsys.readouterr()
+    assert "--only 'no abstraction' matches no case" in captured.err
+    assert "quickstart policy (9×9)" in captured.err and "Traceback" not in captured.err
+    assert "train loop" not in captured.out
