@@ -6,6 +6,10 @@ import argparse
 import importlib
 
 from mjnav.bench import BENCHMARKS
+from mjnav.world.errors import UserError
+
+# Optional packages a benchmark imports, and the extra of pyproject.toml that installs each.
+EXTRA_OF = {"torch_geometric": "test", "minigrid": "bench", "ray": "ray"}
 
 NAME = "bench"
 HELP = (
@@ -25,6 +29,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    module = importlib.import_module(f"mjnav.bench.{BENCHMARKS[args.target][0]}")
+    try:
+        module = importlib.import_module(f"mjnav.bench.{BENCHMARKS[args.target][0]}")
+    except ModuleNotFoundError as exc:
+        missing = (exc.name or "").split(".")[0]
+        if missing not in EXTRA_OF:
+            raise
+        raise UserError(
+            f"mjnav bench {args.target} needs the package {missing!r}, which is not installed: "
+            f'pip install -e ".[{EXTRA_OF[missing]}]" installs it'
+        ) from exc
     module.main([a for a in args.options if a != "--"])
     return 0

@@ -10,7 +10,7 @@ import argparse
 import os
 
 NAME = "doctor"
-HELP = "Check which headless GL backends (egl, osmesa) render MuJoCo frames here, and how fast."
+HELP = "Check which GL backends (egl, osmesa, glfw) render MuJoCo frames here, and how fast."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

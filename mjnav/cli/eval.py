@@ -17,7 +17,7 @@ from mjnav.world.errors import UserError
 NAME = "eval"
 HELP = (
     "Evaluate a trained run (--run DIR) or a baseline (--policy NAME) over seeded "
-    "episodes on the grid or MuJoCo backend; prints mean ± 95% CI, writes JSON."
+    "episodes on the grid or MuJoCo backend; prints mean ± 95% CI; --json PATH writes them."
 )
 
 

@@ -70,3 +70,16 @@ def test_a_train_benchmark_filter_that_matches_nothing_names_the_cases_before_tr
     assert "--only 'no abstraction' matches no case" in captured.err
     assert "quickstart policy (9×9)" in captured.err and "Traceback" not in captured.err
     assert "train loop" not in captured.out
+
+
+def test_a_benchmark_whose_optional_package_is_missing_names_the_extra_in_one_line(
+    monkeypatch, capsys
+):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "torch_geometric", None)  # import raises ModuleNotFoundError
+    monkeypatch.delitem(sys.modules, "mjnav.bench.rgcn", raising=False)
+    assert main(["bench", "rgcn"]) == 2
+    err = capsys.readouterr().err
+    assert "mjnav bench rgcn needs the package 'torch_geometric'" in err
+    assert 'pip install -e ".[test]"' in err and "Traceback" not in err
