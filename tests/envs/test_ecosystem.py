@@ -1,5 +1,6 @@
 """mjnav in other libraries: the flat env, SuperSuit's vector envs, TorchRL, SB3 PPO."""
 
+import re
 import runpy
 import sys
 from pathlib import Path
@@ -154,5 +155,12 @@ def test_sb3_ppo_example_trains_and_evaluates(capsys, monkeypatch):
     )
     runpy.run_path(str(ROOT / "docs" / "examples" / "sb3_ppo.py"), run_name="__main__")
     out = capsys.readouterr().out
-    for name in ("PPO", "random", "frontier"):
-        assert f"{name}: team success" in out
+    assert "SB3 PPO, 2,048 agent-steps in" in out
+    found = {m["name"]: m for m in re.finditer(
+        r"(?P<name>\w+): team success (?P<success>[0-9.]+) ± [0-9.]+, SPL (?P<spl>[0-9.]+) ± "
+        r"[0-9.]+, reward [0-9.-]+ ± [0-9.]+ \(3 episodes\)", out)}  # fmt: skip
+    assert set(found) == {"PPO", "random", "frontier"}, out
+    for m in found.values():
+        assert 0.0 <= float(m["success"]) <= 1.0 and 0.0 <= float(m["spl"]) <= 1.0
+    # On the same 3 held-out mazes, the planner that explores reaches the goal.
+    assert float(found["frontier"]["success"]) == 1.0, out

@@ -22,7 +22,7 @@ def place(backend: MujocoBackend, offsets: list[tuple[float, float]], yaws: list
 
 @pytest.mark.parametrize("density", [0.15, 0.25])
 def test_segmentation_holds_off_centre_and_under_shading(density):
-    """Robots up to 10% of a cell off their centre, any heading: every tile right."""
+    """Robots up to 10% of a cell off their centre, any heading: at most 0.1% of tiles wrong."""
     rng = np.random.default_rng(7)
     nav = NavConfig(size=(13, 13), n_agents=3, density=density)
     backend = MujocoBackend(nav, PhysicsConfig())

@@ -64,11 +64,21 @@ def test_policy_agent_plays_evaluation_episodes():
     torch.manual_seed(0)
     policies = make_policies(POLICY).eval()
     env = mjnav.parallel_env(config=ENV)
-    agent = PolicyAgent(policies, env.possible_agents, ENV.size, greedy=False,
-                        generator=torch.Generator().manual_seed(0))  # fmt: skip
-    results = evaluate(env, agent, episodes=2, seed=0)
-    assert results["episode_length"].mean <= 12
-    assert 0.0 <= results["team_success"].mean <= 1.0
+
+    def play(generator_seed: int) -> dict:
+        agent = PolicyAgent(policies, env.possible_agents, ENV.size, greedy=False,
+                            generator=torch.Generator().manual_seed(generator_seed))  # fmt: skip
+        return evaluate(env, agent, episodes=4, seed=0)
+
+    results = play(0)
+    assert all(estimate.n == 4 for estimate in results.values())
+    # An episode ends before the time limit only when the whole team has arrived.
+    for length, success in zip(results["episode_length"].values,
+                               results["team_success"].values, strict=True):  # fmt: skip
+        assert 1 <= length <= ENV.max_steps and success in (0.0, 1.0)
+        assert success == 1.0 or length == ENV.max_steps
+    # The agent's sampling draws from its own generator: the same seed, the same episodes.
+    assert {m: e.values for m, e in play(0).items()} == {m: e.values for m, e in results.items()}
 
 
 def test_truncated_copies_bootstrap_from_their_final_observation():

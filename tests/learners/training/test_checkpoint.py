@@ -38,7 +38,9 @@ def test_round_trip_leaves_no_temporary_file(tmp_path):
 def test_training_hyperparameters_may_differ(tmp_path):
     path = save_checkpoint(tmp_path / "c.pt", payload())
     other = {**CONFIG, "a3c": {"lr": 3e-4}, "env": {**CONFIG["env"], "density": 0.25}}
-    load_checkpoint(path, other)
+    data = load_checkpoint(path, other)
+    assert data["config"] == CONFIG  # the checkpoint's own config, not the one asked for
+    assert data["counters"] == {"step": 40} and torch.equal(data["models"]["w"], torch.ones(2))
 
 
 def test_incompatible_config_names_every_difference(tmp_path):
@@ -73,8 +75,21 @@ def test_other_versions_and_incomplete_payloads_are_refused(tmp_path):
         load_checkpoint(save_checkpoint(tmp_path / "p.pt", partial))
 
 
-def test_check_compatible_accepts_equal_configs():
-    check_compatible(CONFIG, CONFIG)
+def test_check_compatible_compares_only_the_network_shaping_entries():
+    import copy
+
+    same_network = copy.deepcopy(CONFIG)
+    same_network["a3c"]["lr"] = 3e-4  # training entries and env entries outside the network
+    same_network["env"]["density"] = 0.25
+    same_network["env"]["size"] = 9  # an env entry the checkpoint does not have
+    check_compatible(CONFIG, same_network)  # raises on any difference it compares
+    for dotted, value in [("env.view", 5), ("env.n_agents", 3), ("env.observe_position", True),
+                          ("policy.hidden", 64)]:  # fmt: skip
+        other = copy.deepcopy(CONFIG)
+        table, key = dotted.split(".")
+        other[table][key] = value
+        with pytest.raises(CheckpointError, match=f"{dotted}: checkpoint"):
+            check_compatible(CONFIG, other)
 
 
 def test_an_entry_added_since_a_checkpoint_was_written_is_compared_at_its_old_value(tmp_path):
