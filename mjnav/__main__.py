@@ -1,5 +1,3 @@
-import sys
+from mjnav.cli import entry
 
-from mjnav.cli import main
-
-sys.exit(main())
+entry()

@@ -120,14 +120,25 @@ class ProcessWorkers:
     def running(self) -> bool:
         return any(p.is_alive() for p in self.procs.values())
 
-    def shutdown(self) -> None:
+    def shutdown(self) -> list[dict[str, Any]]:
+        """Stop every worker after its update; the reports it sent meanwhile, unread.
+
+        The pipes are read while the workers stop, so none blocks on a full pipe, and
+        each update they applied to the shared weights is reported to the caller (one
+        still running after 10 s is killed)."""
         self.stop.value = 1
+        reports: list[dict[str, Any]] = []
         deadline = time.monotonic() + 10.0
+        while self.conns and time.monotonic() < deadline:
+            # Until every pipe is at its end: a worker's last reports precede its EOF.
+            for kind, _, payload in self.receive(timeout=0.1):
+                if kind == "update":
+                    reports.append(payload)
         for proc in self.procs.values():
-            proc.join(timeout=max(0.1, deadline - time.monotonic()))
             if proc.is_alive():
                 proc.kill()
-                proc.join(timeout=5)
+            proc.join(timeout=5)
+        return reports
 
 
 def train(
@@ -144,7 +155,12 @@ def train(
     with open_run(spec, run_dir) as (state, writer):
         workers = ProcessWorkers(state)
         loop = RunLoop(state, writer, quiet, "a3c")
-        with loop.stopping(workers.shutdown):  # and checkpoints when interrupted
+
+        def stop() -> None:  # the updates made while the workers stopped are counted too
+            for report in workers.shutdown():
+                loop.count(report["steps"], len(report["episodes"]), report.get("updates", 1))
+
+        with loop.stopping(stop):  # and checkpoints when interrupted
             for rank in range(spec.a3c.workers):
                 workers.start(rank)
             return supervise(state, workers, loop, on_update)

@@ -25,6 +25,8 @@ cause. Every ``ray.wait`` has a timeout, so the learner never blocks on a lost a
 from __future__ import annotations
 
 import os
+import signal
+import threading
 import time
 import warnings
 from collections.abc import Callable
@@ -328,6 +330,10 @@ def connect(options: RayOptions) -> bool:
     ray = require_ray()
     if ray.is_initialized():
         return False
+    # ray.init puts in a SIGTERM handler of its own (sys.exit) in place of the caller's:
+    # under the CLI, SIGTERM must stay the interrupt that checkpoints the run.
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.getsignal(signal.SIGTERM) if main else None
     try:
         if options.address is None and not os.environ.get("RAY_ADDRESS"):
             ray.init(include_dashboard=False, log_to_driver=True)
@@ -336,6 +342,9 @@ def connect(options: RayOptions) -> bool:
     except ConnectionError as exc:
         where = options.address or os.environ.get("RAY_ADDRESS")
         raise UserError(f"cannot reach the Ray cluster at {where!r}: {exc}") from None
+    finally:
+        if callable(previous):
+            signal.signal(signal.SIGTERM, previous)
     return True
 
 

@@ -25,6 +25,8 @@ from __future__ import annotations
 import copy
 import csv
 import json
+import signal
+import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -180,7 +182,11 @@ class RunLoop:
                         desc=desc)  # fmt: skip
         self.start, self.base_wall = time.monotonic(), c.wall_seconds
         self.last_checkpoint = time.monotonic()
-        self.next_eval = (c.step // cfg.eval_every + 1) * cfg.eval_every
+        # The next boundary after the curve's last row, not after the checkpoint's step: a
+        # sitting interrupted during an evaluation left no row for its boundary, and the
+        # first update of the next sitting makes it up.
+        last = last_curve_step(state.run_dir / "metrics.csv")
+        self.next_eval = ((last or 0) // cfg.eval_every + 1) * cfg.eval_every
         self.window: list[dict[str, float]] = []
         # A resumed run whose checkpoint already had its evaluation keeps that row, so
         # that finishing it adds no second row at the same step to the curve.
@@ -207,12 +213,7 @@ class RunLoop:
         share the counters with the workers, hand out the next task, test hooks), then
         log, and evaluate or checkpoint when due."""
         c, cfg = self.state.counters, self.state.spec.a3c
-        c.updates, c.step, c.episodes = (
-            c.updates + updates,
-            c.step + steps,
-            c.episodes + len(episodes),
-        )
-        c.wall_seconds = self.wall_seconds()
+        self.count(steps, len(episodes), updates)
         if counted is not None:
             counted()
         self.bar.update(steps)
@@ -225,11 +226,19 @@ class RunLoop:
             save(self.state)
             self.last_checkpoint = time.monotonic()
 
+    def count(self, steps: int, episodes: int, updates: int) -> None:
+        """Add an update's steps, finished episodes and optimizer steps to the counters."""
+        c = self.state.counters
+        c.updates, c.step, c.episodes = c.updates + updates, c.step + steps, c.episodes + episodes
+        c.wall_seconds = self.wall_seconds()
+
     @contextmanager
     def stopping(self, stop: Callable[[], None]) -> Iterator[None]:
-        """Run the trainer's loop inside: ``stop()`` ends its workers on the way out; after a
-        KeyboardInterrupt (Ctrl-C, or SIGTERM under the CLI) the run is then checkpointed as
-        it stands, so that resuming loses nothing that was counted, and the interrupt goes on."""
+        """Run the trainer's loop inside: ``stop()`` ends its workers on the way out (and
+        counts the updates they report while stopping); after a KeyboardInterrupt (Ctrl-C,
+        or SIGTERM under the CLI) the run is then checkpointed as it stands, so that
+        resuming loses nothing, and the interrupt goes on. A second Ctrl-C or SIGTERM
+        waits until the checkpoint is written, and an error in ``stop()`` does not skip it."""
         interrupted = False
         try:
             yield
@@ -237,15 +246,20 @@ class RunLoop:
             interrupted = True
             raise
         finally:
-            stop()
-            if interrupted:
-                self.bar.close()
-                c = self.state.counters
-                save(self.state)
-                tqdm.write(
-                    f"interrupted at step {c.step:,} ({c.wall_seconds:.0f} s trained): "
-                    f"checkpoint saved in {self.state.run_dir}; the same command resumes from it"
-                )
+            with deferred_signals(interrupted):
+                try:
+                    stop()
+                finally:
+                    if interrupted:
+                        self.bar.close()
+                        c = self.state.counters
+                        c.wall_seconds = self.wall_seconds()  # an evaluation cut off counts too
+                        save(self.state)
+                        tqdm.write(
+                            f"interrupted at step {c.step:,} ({c.wall_seconds:.0f} s trained): "
+                            f"checkpoint saved in {self.state.run_dir}; the same command "
+                            "resumes from it"
+                        )
 
     def finish(self) -> dict[str, Any]:
         """The last evaluation (made now unless one was made at this step) and checkpoint."""
@@ -256,6 +270,21 @@ class RunLoop:
             self.row = record_evaluation(self.state, self.writer, None)
         save(self.state)
         return self.row
+
+
+@contextmanager
+def deferred_signals(active: bool) -> Iterator[None]:
+    """With ``active`` (in the main thread), SIGINT and SIGTERM wait until the block is
+    done: they are delivered when it ends."""
+    if not active or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held = {signal.SIGINT, signal.SIGTERM}
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def evaluate_now(state: RunState) -> dict[str, Any]:
@@ -292,14 +321,29 @@ def append_csv(path: Path, row: dict[str, Any]) -> None:
 
 
 def trim_csv(path: Path, step: int) -> None:
-    """Drop curve rows written after the checkpoint a run resumes from."""
+    """Drop curve rows written after the checkpoint a run resumes from (the file is
+    replaced whole: an interrupt leaves either the old curve or the trimmed one)."""
     if not path.exists():
         return
     with path.open(newline="") as f:
         rows = [r for r in csv.DictReader(f) if int(r["step"]) <= step]
-    path.unlink()
+    partial = path.with_name(path.name + ".partial")
+    partial.unlink(missing_ok=True)
     for row in rows:
-        append_csv(path, row)
+        append_csv(partial, row)
+    if rows:
+        partial.replace(path)
+    else:
+        path.unlink()
+
+
+def last_curve_step(path: Path) -> int | None:
+    """The step of the last row of the curve at ``path``, or None when it has none."""
+    if not path.exists():
+        return None
+    with path.open(newline="") as f:
+        steps = [int(r["step"]) for r in csv.DictReader(f) if r["step"]]
+    return max(steps) if steps else None
 
 
 def curve_row(path: Path, step: int) -> dict[str, Any]:

@@ -4,13 +4,17 @@ Each command module defines ``NAME``, ``HELP``, ``add_arguments(parser)`` and
 ``run(args) -> int``. A user's mistake (``UserError``, ``ConfigError``, a missing
 file) prints one line to stderr and exits with code 2, without a traceback. Ctrl-C and
 SIGTERM (``kill``) both end a command through ``KeyboardInterrupt``, so a trainer stops
-its workers and checkpoints on the way out; the command exits with 130 or 143.
+its workers and checkpoints on the way out. ``main`` then returns 130 or 143; the
+``mjnav`` executable (``entry``) ends by the signal itself, as a shell expects of a job
+it interrupted (a script run under ``bash`` stops at a Ctrl-C instead of going on).
 """
 
 from __future__ import annotations
 
 import argparse
+import atexit
 import importlib
+import os
 import signal
 import sys
 import threading
@@ -76,5 +80,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
+def entry() -> None:
+    """The ``mjnav`` executable and ``python -m mjnav``: ``main``, and after an interrupt
+    the exit by its signal (130/143 in a shell), after the exit handlers have run."""
+    code = main()
+    interrupts = {128 + signal.SIGINT: signal.SIGINT, 128 + signal.SIGTERM: signal.SIGTERM}
+    if code in interrupts:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        atexit._run_exitfuncs()  # what a normal exit runs, then the default action of the signal
+        signal.signal(interrupts[code], signal.SIG_DFL)
+        os.kill(os.getpid(), interrupts[code])
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -14,7 +14,10 @@ HELP = (
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("run_dir", help="a directory written by 'mjnav run', or runs/SCENARIO above the runs of 'mjnav train'")
+    parser.add_argument(
+        "run_dir",
+        help="a directory written by 'mjnav run', or runs/SCENARIO above the runs of 'mjnav train'",
+    )
     parser.add_argument("--title", default="", help="report title (default: the scenario name)")
 
 

@@ -23,7 +23,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_scenario_arguments(parser)
     parser.add_argument("--out", help="run directory (default: runs/SCENARIO)")
     parser.add_argument(
-        "--total-steps", type=int, help="train every run for N steps instead of its scenario's total_steps (eval_every becomes at most N/2)"
+        "--total-steps",
+        type=int,
+        help="train every run for N steps instead of its scenario's total_steps "
+        "(eval_every becomes at most N/2)",
     )
     parser.add_argument("--episodes", type=int, help="cap episodes of every evaluation")
     parser.add_argument("--seeds", type=int, help="use only the first N seeds")

@@ -313,7 +313,8 @@ def write_report(
 
 def videos_section(run_dir: Path) -> list[str]:
     """Links to the rollout videos ``mjnav run`` wrote under ``run_dir/videos`` (none: [])."""
-    videos = sorted((run_dir / "videos").glob("*.mp4"))
+    videos = [v for v in sorted((run_dir / "videos").glob("*.mp4"))
+              if not v.name.endswith(".partial.mp4")]  # fmt: skip  # a film cut off mid-way
     if not videos:
         return []
     return ["## Videos", "", *(f"- [{v.name}](videos/{v.name})" for v in videos), ""]

@@ -152,7 +152,9 @@ def train_phase(scenario, variant, seed, out, budget, log, quiet) -> None:
         f"({spec.a3c.total_steps:,} steps, {spec.a3c.workers} workers)"
     )
     row = train(spec, directory, quiet=quiet)
-    done.write_text(json.dumps(row, indent=2) + "\n")
+    from learners.evaluation.evaluate import write_text_atomic
+
+    write_text_atomic(done, json.dumps(row, indent=2) + "\n")  # whole, or the run is resumed
 
 
 def variant_spec(scenario: Scenario, variant: Variant, seed: int, budget: Budget) -> Any:
@@ -442,7 +444,10 @@ def video_phase(scenario: Scenario, out: Path, seed: int, log) -> None:
     env = mjnav.parallel_env(spec.backend, config=env_cfg, **spec.physics)
     try:
         agent = make_agent(env, run_dir=policy_dir(scenario, out, variant, seed), seed=seed)
-        frames = record_rollout(env, path, spec.max_steps, seed=spec.seed, policy=agent)
+        # Under another name until it is whole: an interrupted film is made again.
+        partial = path.with_name(f"{path.stem}.partial{path.suffix}")
+        frames = record_rollout(env, partial, spec.max_steps, seed=spec.seed, policy=agent)
+        partial.replace(path)
     finally:
         env.close()
     log(f"[video] wrote {path} ({frames} frames)")

@@ -235,10 +235,16 @@ def test_report_command_names_a_damaged_metrics_csv_or_eval_json_in_one_line(tmp
 def test_report_command_keeps_the_videos_section(tiny_run, capsys):
     _, out = tiny_run
     (video,) = sorted((out / "videos").glob("*.mp4"))
+    cut = out / "videos" / "none_seed1_grid.partial.mp4"  # a film an interrupt cut off
+    cut.write_bytes(b"")
     (out / "report.md").unlink()
-    assert main(["report", str(out)]) == 0
+    try:
+        assert main(["report", str(out)]) == 0
+    finally:
+        cut.unlink()
     report = (out / "report.md").read_text()
     assert "## Videos" in report and f"(videos/{video.name})" in report
+    assert "partial" not in report
     assert "## Evaluation `grid`" in report
 
 
@@ -448,7 +454,8 @@ def test_train_stops_on_its_wall_clock_budget(tmp_path, capsys):
 
 def test_a_killed_train_command_checkpoints_and_says_so_in_one_line(tmp_path):
     """``kill`` (SIGTERM) mid-training: the workers stop, the counted steps are
-    checkpointed, the command exits with 143 and one line, and the run resumes."""
+    checkpointed, the command says so in one line and ends by SIGTERM (143 in a shell),
+    and the run resumes."""
     path = tmp_path / "tiny.toml"
     path.write_text(TINY)
     out = tmp_path / "killed"
@@ -466,7 +473,7 @@ def test_a_killed_train_command_checkpoints_and_says_so_in_one_line(tmp_path):
         stdout, stderr = proc.communicate(timeout=60)
     finally:
         proc.kill()
-    assert proc.returncode == 143, stderr
+    assert proc.returncode == -signal.SIGTERM, stderr  # ended by the signal, not exit(143)
     assert "Traceback" not in stderr and stderr.strip() == "mjnav train: terminated (SIGTERM)"
     step = load_checkpoint(out / "checkpoint.pt")["counters"]["step"]
     assert step >= 30 and f"interrupted at step {step:,}" in stdout

@@ -92,29 +92,54 @@ def test_an_interrupted_run_stops_its_workers_checkpoints_and_resumes(tmp_path, 
     with pytest.raises(KeyboardInterrupt):
         train(spec, tmp_path, quiet=True, on_update=interrupt_after(3))
     assert mp.active_children() == []  # the workers were stopped, not left running
-    saved = load_checkpoint(tmp_path / "checkpoint.pt")["counters"]
-    assert saved["step"] == 3 * 2 * 20 and saved["updates"] == 3  # 3 updates × envs × t_max
+    checkpoint = load_checkpoint(tmp_path / "checkpoint.pt")
+    saved = checkpoint["counters"]
+    # The counters count every update in the saved weights, those the worker made while
+    # it was stopping too: as many as the shared Adam's steps (one worker: no race).
+    adam_steps = max(int(s["step"]) for s in checkpoint["optimizer"]["state"].values())
+    assert saved["updates"] == adam_steps >= 3
+    assert saved["step"] == saved["updates"] * 2 * 20  # updates × envs × t_max
     assert saved["wall_seconds"] > 0
-    assert "interrupted at step 120" in capsys.readouterr().out
+    assert f"interrupted at step {saved['step']:,}" in capsys.readouterr().out
     row = train(tiny_spec(total_steps=200, eval_every=200), tmp_path, quiet=True)
     resumed = load_checkpoint(tmp_path / "checkpoint.pt")["counters"]
     assert row["step"] == resumed["step"] == 200 and resumed["generation"] == 1
 
 
+def test_an_evaluation_cut_off_by_an_interrupt_is_made_at_the_first_update_on_resuming(
+    tmp_path,
+):
+    train(tiny_spec(total_steps=400, eval_every=200), tmp_path, quiet=True)
+    curve = tmp_path / "metrics.csv"
+    lines = curve.read_text().splitlines(keepends=True)
+    curve.write_text("".join(lines[:-1]))  # as if interrupted while evaluating at 400
+    assert steps_in_csv(tmp_path) == [200]
+    train(tiny_spec(total_steps=600, eval_every=200), tmp_path, quiet=True)
+    assert steps_in_csv(tmp_path) == [200, 440, 600]  # 400's evaluation at the next update
+
+
 def test_a_worker_whose_trainer_is_gone_exits_with_code_1_and_no_second_error(tmp_path):
     spec = tiny_spec()
     state = build(spec, tmp_path)
-    reader, writer = mp.Pipe(duplex=False)
-    reader.close()  # the parent's end: as if the trainer had been killed
+
+    class GoneParent:  # the worker's end of a pipe whose reader (the trainer) was killed
+        sent: list[str] = []
+
+        def send(self, message) -> None:
+            self.sent.append(message[0])
+            raise BrokenPipeError(32, "Broken pipe")
+
     steps, stop = mp.Value("q", 0, lock=False), mp.Value("b", 0, lock=False)
     progress = mp.Value("d", 0.0, lock=False)
     previous = signal.getsignal(signal.SIGINT)  # worker_main ignores SIGINT
+    conn = GoneParent()
     try:
         with pytest.raises(SystemExit) as ended:  # not a BrokenPipeError from its report
-            worker_main(0, 0, spec, state.models, state.optimizer, steps, stop, writer, progress)
+            worker_main(0, 0, spec, state.models, state.optimizer, steps, stop, conn, progress)
     finally:
         signal.signal(signal.SIGINT, previous)
     assert ended.value.code == 1
+    assert conn.sent == ["update"]  # no error report tried on a pipe known to be broken
 
 
 def test_an_incompatible_run_directory_is_refused(tmp_path):

@@ -129,6 +129,58 @@ def test_an_interrupted_ray_run_kills_its_actors_and_checkpoints_what_it_applied
     assert row["step"] == counters(tmp_path)["step"] >= 200
 
 
+def test_sigterm_under_the_cli_checkpoints_a_ray_run(tmp_path):
+    """SIGTERM raises the CLI's ``Terminated`` in the learner, which kills its actors and
+    checkpoints, as Ctrl-C does."""
+    import os
+    import signal
+
+    from mjnav.cli import Terminated, _terminate
+
+    calls: list = []
+
+    def terminate(learner) -> None:  # a real SIGTERM after the second gradient
+        calls.append(learner)
+        if len(calls) == 2:
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        with pytest.raises(Terminated):
+            train(tiny_spec(total_steps=4000, eval_every=4000), tmp_path, quiet=True,
+                  on_update=terminate)  # fmt: skip
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert calls[-1].actors == {}
+    assert counters(tmp_path)["updates"] >= 2
+
+
+def test_starting_ray_keeps_the_callers_sigterm_handler(monkeypatch):
+    """``ray.init`` installs a SIGTERM handler of its own (``sys.exit``); ``connect`` puts the
+    caller's back, so SIGTERM stays the interrupt that checkpoints under the CLI."""
+    import signal
+
+    from learners.training import ray_a3c
+
+    class FakeRay:  # what ray.init does to SIGTERM, without starting Ray
+        def is_initialized(self) -> bool:
+            return False
+
+        def init(self, **kwargs) -> None:
+            signal.signal(signal.SIGTERM, lambda signum, frame: None)
+
+    def mine(signum, frame) -> None:
+        raise AssertionError("not called")
+
+    monkeypatch.setattr(ray_a3c, "require_ray", FakeRay)
+    previous = signal.signal(signal.SIGTERM, mine)
+    try:
+        assert ray_a3c.connect(RayOptions()) is True
+        assert signal.getsignal(signal.SIGTERM) is mine
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def test_a_ray_run_resumes_on_the_local_backend_and_back(tmp_path):
     train(tiny_spec(), tmp_path, quiet=True)
     assert counters(tmp_path)["updates"] == 5
