@@ -18,6 +18,7 @@ from __future__ import annotations
 import pickle
 import signal
 import time
+from collections import deque
 from collections.abc import Callable
 from multiprocessing import connection as mp_connection
 from pathlib import Path
@@ -64,6 +65,8 @@ class ProcessWorkers:
         self.procs: dict[int, Any] = {}
         self.last_seen: dict[int, float] = {}
         self.errors: dict[int, str] = {}
+        # Reports read from the pipes and not yet handled: an interrupt may come between.
+        self.unread: deque[tuple[str, int, Any]] = deque()
 
     def start(self, rank: int) -> None:
         spec = self.state.spec
@@ -127,17 +130,17 @@ class ProcessWorkers:
         each update they applied to the shared weights is reported to the caller (one
         still running after 10 s is killed)."""
         self.stop.value = 1
-        reports: list[dict[str, Any]] = []
         deadline = time.monotonic() + 10.0
         while self.conns and time.monotonic() < deadline:
             # Until every pipe is at its end: a worker's last reports precede its EOF.
-            for kind, _, payload in self.receive(timeout=0.1):
-                if kind == "update":
-                    reports.append(payload)
+            self.unread.extend(self.receive(timeout=0.1))
         for proc in self.procs.values():
+            proc.join(timeout=max(0.1, deadline - time.monotonic()))  # it may be exiting
             if proc.is_alive():
                 proc.kill()
-            proc.join(timeout=5)
+                proc.join(timeout=5)
+        reports = [payload for kind, _, payload in self.unread if kind == "update"]
+        self.unread.clear()
         return reports
 
 
@@ -184,7 +187,9 @@ def supervise(
             workers.stop.value = 1  # the wall-clock budget is spent: workers finish their update
             break
         messages = workers.receive(timeout=0.5)
-        for kind, rank, payload in messages:
+        workers.unread.extend(messages)
+        while workers.unread:
+            kind, rank, payload = workers.unread.popleft()
             workers.heard(rank)
             if kind == "error":
                 workers.errors[rank] = payload

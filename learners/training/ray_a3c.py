@@ -343,7 +343,7 @@ def connect(options: RayOptions) -> bool:
         where = options.address or os.environ.get("RAY_ADDRESS")
         raise UserError(f"cannot reach the Ray cluster at {where!r}: {exc}") from None
     finally:
-        if callable(previous):
+        if callable(previous):  # a handler the caller chose; SIG_DFL gives way to Ray's exit
             signal.signal(signal.SIGTERM, previous)
     return True
 

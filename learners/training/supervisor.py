@@ -274,17 +274,26 @@ class RunLoop:
 
 @contextmanager
 def deferred_signals(active: bool) -> Iterator[None]:
-    """With ``active`` (in the main thread), SIGINT and SIGTERM wait until the block is
-    done: they are delivered when it ends."""
+    """With ``active`` (in the main thread), a SIGINT or SIGTERM that comes during the block
+    is held and raised when it ends, through the handler that was in place.
+
+    Handlers, not the signal mask: the kernel hands a process's signal to any thread that
+    does not block it (tqdm's monitor, TensorBoard's writer), and Python then runs the
+    handler in the main thread all the same."""
     if not active or threading.current_thread() is not threading.main_thread():
         yield
         return
-    held = {signal.SIGINT, signal.SIGTERM}
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    held: list[int] = []
+    kinds = (signal.SIGINT, signal.SIGTERM)
+    previous = {kind: signal.signal(kind, lambda signum, frame: held.append(signum))
+                for kind in kinds}  # fmt: skip
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        for kind, handler in previous.items():
+            signal.signal(kind, handler)
+        if held:
+            signal.raise_signal(held[0])
 
 
 def evaluate_now(state: RunState) -> dict[str, Any]:

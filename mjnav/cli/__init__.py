@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import atexit
+import contextlib
 import importlib
 import os
 import signal
@@ -86,8 +87,9 @@ def entry() -> None:
     code = main()
     interrupts = {128 + signal.SIGINT: signal.SIGINT, 128 + signal.SIGTERM: signal.SIGTERM}
     if code in interrupts:
-        sys.stdout.flush()
-        sys.stderr.flush()
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(OSError, ValueError):  # a pipe the same Ctrl-C closed
+                stream.flush()
         atexit._run_exitfuncs()  # what a normal exit runs, then the default action of the signal
         signal.signal(interrupts[code], signal.SIG_DFL)
         os.kill(os.getpid(), interrupts[code])

@@ -10,7 +10,7 @@ import signal
 import pytest
 
 from learners.evaluation.metrics import METRICS
-from learners.training.a3c import train
+from learners.training.a3c import ProcessWorkers, train
 from learners.training.checkpoint import load_checkpoint
 from learners.training.config import A3CConfig, TrainSpec
 from learners.training.supervisor import TrainingError, build, save
@@ -116,6 +116,15 @@ def test_an_evaluation_cut_off_by_an_interrupt_is_made_at_the_first_update_on_re
     assert steps_in_csv(tmp_path) == [200]
     train(tiny_spec(total_steps=600, eval_every=200), tmp_path, quiet=True)
     assert steps_in_csv(tmp_path) == [200, 440, 600]  # 400's evaluation at the next update
+
+
+def test_reports_read_but_not_handled_when_interrupted_are_returned_by_shutdown(tmp_path):
+    """``supervise`` handles one report at a time from ``unread``: those an interrupt left
+    there (read from the pipes in the same batch) are counted on the way out."""
+    workers = ProcessWorkers(build(tiny_spec(), tmp_path))  # none started
+    first, second = {"steps": 40, "episodes": [], "updates": 1}, {"steps": 40, "episodes": []}
+    workers.unread.extend([("update", 0, first), ("error", 1, "Traceback"), ("update", 1, second)])
+    assert workers.shutdown() == [first, second] and not workers.unread
 
 
 def test_a_worker_whose_trainer_is_gone_exits_with_code_1_and_no_second_error(tmp_path):

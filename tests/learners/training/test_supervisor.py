@@ -93,3 +93,55 @@ def test_init_from_starts_a_fresh_run_from_another_runs_policies(tmp_path):
                                   "core": "none"}, {"init_from": str(tmp_path / "source")})  # fmt: skip
     with pytest.raises(CheckpointError, match="incompatible config"):
         build(wider, tmp_path / "wider")
+
+
+def test_a_second_signal_waits_for_the_interrupt_checkpoint_and_stop_errors_do_not_skip_it(
+    tmp_path,
+):
+    """A Ctrl-C or SIGTERM while an interrupted run stops its workers is held until the
+    checkpoint is written (with another thread alive, which the kernel may hand the
+    signal to); an error in ``stop()`` does not skip the checkpoint either."""
+    import os
+    import signal
+    import threading
+    import time
+
+    from learners.training.checkpoint import load_checkpoint
+
+    before = signal.getsignal(signal.SIGINT)
+    state = build(spec(total_steps=10_000), tmp_path)
+    loop = RunLoop(state, None, quiet=True, desc="test")
+    loop.count(40, 0, 1)
+    stopped: list[str] = []
+
+    def stop() -> None:  # the workers' drain, interrupted by a second Ctrl-C
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.3)  # a handler, had it run, would have raised by now
+        stopped.append("drained")
+
+    waiting = threading.Thread(target=time.sleep, args=(2.0,))
+    waiting.start()
+    with pytest.raises(KeyboardInterrupt), loop.stopping(stop):
+        raise KeyboardInterrupt
+    waiting.join()
+    assert stopped == ["drained"]
+    assert load_checkpoint(tmp_path / "checkpoint.pt")["counters"]["step"] == 40
+    assert signal.getsignal(signal.SIGINT) is before
+
+    loop.count(40, 0, 1)
+
+    def failing_stop() -> None:
+        raise RuntimeError("a worker would not die")
+
+    with pytest.raises(RuntimeError, match="would not die"), loop.stopping(failing_stop):
+        raise KeyboardInterrupt
+    assert load_checkpoint(tmp_path / "checkpoint.pt")["counters"]["step"] == 80
+
+
+def test_resuming_evaluates_at_once_when_the_last_boundary_has_no_curve_row(tmp_path):
+    state = build(spec(eval_every=100, eval_episodes=2, total_steps=1_000), tmp_path)
+    state.counters.step = 250  # checkpointed past 200, whose evaluation was cut off
+    (tmp_path / "metrics.csv").write_text("step,agent_steps\n100,200\n")
+    assert RunLoop(state, None, quiet=True, desc="test").next_eval == 200
+    (tmp_path / "metrics.csv").write_text("step,agent_steps\n100,200\n200,400\n")
+    assert RunLoop(state, None, quiet=True, desc="test").next_eval == 300
