@@ -16,7 +16,7 @@ copy() {  # copy a run's report and plots (not checkpoints or videos) into resul
 keep() {
   mkdir -p "results/$1/runs"
   tar -C "runs/$1" --exclude=./videos --exclude=./plots --exclude=./report.md \
-    --exclude='*/tb' --exclude='.*.tmp' -cf - . | tar -C "results/$1/runs" -xf -
+    --exclude='*/tb' --exclude='.*.tmp' --exclude='*.partial' -cf - . | tar -C "results/$1/runs" -xf -
 }
 restore() {
   if [ -d "results/$1/runs" ]; then mkdir -p "runs/$1" && cp -rn "results/$1/runs/." "runs/$1/"; fi
