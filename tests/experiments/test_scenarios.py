@@ -486,14 +486,24 @@ def test_an_interrupted_job_pool_ends_its_workers_at_once():
     for the jobs in the worker processes."""
     jobs = [Job(f"[eval] sleep {i}", time.sleep, (120.0,)) for i in range(3)]
     log: list[str] = []
+    done = threading.Event()
+
+    def interrupt() -> None:  # once every job is queued, then again should one be lost
+        while len(log) < len(jobs) and not done.wait(0.1):
+            pass
+        while not done.wait(2.0):
+            os.kill(os.getpid(), signal.SIGINT)
+            done.wait(3.0)
+
     start = time.monotonic()
-    timer = threading.Timer(3.0, os.kill, (os.getpid(), signal.SIGINT))
-    timer.start()
+    sender = threading.Thread(target=interrupt)
+    sender.start()
     try:
         with pytest.raises(KeyboardInterrupt):
             run_jobs(jobs, workers=2, log=log.append)
     finally:
-        timer.cancel()
+        done.set()
+        sender.join()
     assert time.monotonic() - start < 60 and mp.active_children() == []
     assert len(log) == 3 and not any("finished" in line for line in log)
 
