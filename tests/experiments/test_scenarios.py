@@ -496,6 +496,9 @@ def test_an_interrupted_job_pool_ends_its_workers_at_once():
             done.wait(3.0)
 
     start = time.monotonic()
+    # A suite started in the background (`cmd &`, nohup) inherits SIGINT ignored: Ctrl-C's
+    # KeyboardInterrupt is what is tested here.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     sender = threading.Thread(target=interrupt)
     sender.start()
     try:
@@ -504,6 +507,7 @@ def test_an_interrupted_job_pool_ends_its_workers_at_once():
     finally:
         done.set()
         sender.join()
+        signal.signal(signal.SIGINT, previous)
     assert time.monotonic() - start < 60 and mp.active_children() == []
     assert len(log) == 3 and not any("finished" in line for line in log)
 
