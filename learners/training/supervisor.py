@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import copy
 import csv
+import io
 import json
 import signal
 import threading
@@ -39,6 +40,7 @@ import torch
 from tqdm import tqdm
 
 from learners.evaluation.batch import evaluate_batch
+from learners.evaluation.evaluate import write_text_atomic
 from learners.evaluation.metrics import METRICS
 from learners.networks.policy import make_policies
 from learners.training.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
@@ -336,14 +338,14 @@ def trim_csv(path: Path, step: int) -> None:
         return
     with path.open(newline="") as f:
         rows = [r for r in csv.DictReader(f) if int(r["step"]) <= step]
-    partial = path.with_name(path.name + ".partial")
-    partial.unlink(missing_ok=True)
-    for row in rows:
-        append_csv(partial, row)
-    if rows:
-        partial.replace(path)
-    else:
+    if not rows:
         path.unlink()
+        return
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, fieldnames=CSV_FIELDS)
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text_atomic(path, text.getvalue())
 
 
 def last_curve_step(path: Path) -> int | None:
