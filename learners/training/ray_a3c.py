@@ -280,8 +280,9 @@ class RayLearner:
             rank = self.pending.pop(ref)
             self.deaths[rank] = self.state.spec.a3c.max_restarts + 1  # force a new actor
             opts = self.options
-            self.failed(rank, f"no result for {now - self.sent_at[rank]:.0f} s (hung, or no "
-                        f"node has {opts.ray_num_cpus_per_worker} CPU and "
+            self.failed(rank, f"no result for {now - self.sent_at[rank]:.0f} s, over "
+                        f"worker_timeout_s={limit:g} (hung, or no node has "
+                        f"{opts.ray_num_cpus_per_worker} CPU and "
                         f"{opts.ray_num_gpus_per_worker} GPU free); killed")  # fmt: skip
 
     def failed(self, rank: int, why: str, detail: str = "", later: bool = False) -> None:

@@ -272,7 +272,10 @@ def test_ray_flags_need_the_ray_trainer():
 def test_an_actor_no_node_can_host_stops_training_instead_of_hanging(tmp_path):
     spec = tiny_spec(worker_timeout_s=1.0)
     cpu_only = RayOptions(ray_num_gpus_per_worker=1)  # the local instance has no GPU
-    with pytest.raises(TrainingError, match=r"worker 0 failed: no result for 1 s .*1 GPU free"):
+    with pytest.raises(
+        TrainingError,
+        match=r"worker 0 failed: no result for \d+ s, over worker_timeout_s=1 .*1 GPU free",
+    ):
         train(spec, tmp_path, quiet=True, options=cpu_only)
 
 
@@ -329,7 +332,10 @@ def test_a_stuck_actor_is_noticed_while_the_others_deliver(tmp_path):
     spec = tiny_spec(total_steps=1_000_000, worker_timeout_s=20.0)
     one_fits = RayOptions(ray_num_cpus_per_worker=1.5)  # 2 CPUs: worker 1 never starts
     start = time.monotonic()
-    # Worker 1 is the stuck one; on a heavily loaded machine worker 0 may time out first.
-    with pytest.raises(TrainingError, match=r"worker [01] failed: no result for 20 s"):
+    # Worker 1 is the stuck one; on a heavily loaded machine worker 0 may time out first. The
+    # time since the task was sent is the learner's next check, so it may read 21 s or more.
+    with pytest.raises(
+        TrainingError, match=r"worker [01] failed: no result for \d+ s, over worker_timeout_s=20 "
+    ):
         train(spec, tmp_path, quiet=True, options=one_fits)
     assert time.monotonic() - start < 180
