@@ -6,6 +6,7 @@ import csv
 import multiprocessing as mp
 import os
 import signal
+import time
 
 import pytest
 
@@ -66,6 +67,19 @@ def test_a_killed_worker_stops_training_with_its_name_and_cause(tmp_path):
     kill_worker_once.done = False  # type: ignore[attr-defined]
     with pytest.raises(TrainingError, match=r"worker 0 died \(killed by signal SIGKILL\)"):
         train(tiny_spec(total_steps=100_000), tmp_path, quiet=True, on_update=kill_worker_once)
+
+
+def test_a_silent_worker_is_killed_and_named_with_the_timeout_it_passed(tmp_path):
+    workers = ProcessWorkers(build(tiny_spec(worker_timeout_s=1.0), tmp_path))
+    hung = workers.ctx.Process(target=time.sleep, args=(60,), daemon=True)
+    hung.start()
+    workers.procs[0], workers.last_seen[0] = hung, time.monotonic() - 5.0
+    with pytest.raises(
+        TrainingError,
+        match=r"worker 0 died \(no report for [5-9] s, over worker_timeout_s=1 \(hung",
+    ):
+        workers.check()
+    assert not hung.is_alive() and hung.exitcode == -signal.SIGKILL
 
 
 def test_a_killed_worker_is_restarted_when_allowed(tmp_path):
