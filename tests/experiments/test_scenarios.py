@@ -443,11 +443,9 @@ def test_train_stops_on_its_wall_clock_budget(tmp_path, capsys):
     args = ["train", str(path), "--variant", "none", "--total-steps", "100000000",
             "--minutes", "0.05", "--out", str(out), "--quiet"]  # fmt: skip
     assert main(args) == 0
-    rows = (out / "metrics.csv").read_text().splitlines()
-    header, last = rows[0].split(","), rows[-1].split(",")
-    seconds = float(last[header.index("wall_seconds")])
-    assert 2.0 <= seconds < 60.0  # stopped on time (3 s), far before the step budget
-    assert int(last[header.index("step")]) < 100_000_000
+    counters = load_checkpoint(out / "checkpoint.pt")["counters"]  # written at the stop
+    assert 3.0 <= counters["wall_seconds"] < 60.0  # stopped on time (3 s)
+    assert counters["step"] < 100_000_000  # far before the step budget
     assert main(["train", str(path), "--minutes", "-1", "--out", str(out)]) == 2
     assert "--minutes must be positive" in capsys.readouterr().err
 
@@ -474,7 +472,8 @@ def test_a_killed_train_command_checkpoints_and_says_so_in_one_line(tmp_path):
     finally:
         proc.kill()
     assert proc.returncode == -signal.SIGTERM, stderr  # ended by the signal, not exit(143)
-    assert "Traceback" not in stderr and stderr.strip() == "mjnav train: terminated (SIGTERM)"
+    assert "Traceback" not in stderr  # a library's warning may come before the last line
+    assert stderr.strip().splitlines()[-1] == "mjnav train: terminated (SIGTERM)"
     step = load_checkpoint(out / "checkpoint.pt")["counters"]["step"]
     assert step >= 30 and f"interrupted at step {step:,}" in stdout
     assert main(["train", str(path), "--variant", "none", "--total-steps", str(step + 10),
@@ -491,9 +490,9 @@ def test_an_interrupted_job_pool_ends_its_workers_at_once():
     def interrupt() -> None:  # once every job is queued, then again should one be lost
         while len(log) < len(jobs) and not done.wait(0.1):
             pass
-        while not done.wait(2.0):
+        while not done.wait(2.0):  # 10 s apart: a repeat must not cut the pool's own stop short
             os.kill(os.getpid(), signal.SIGINT)
-            done.wait(3.0)
+            done.wait(8.0)
 
     start = time.monotonic()
     # A suite started in the background (`cmd &`, nohup) inherits SIGINT ignored: Ctrl-C's

@@ -82,6 +82,7 @@ def test_degree_counts_only_kept_edges_of_a_float_mask():
 
 
 def test_stack_shapes_and_gradients_reach_a_mask():
+    torch.manual_seed(0)  # the weights and input, whatever ran before
     stack = RGCN(7, 16, num_relations=14, num_layers=8, num_bases=3, out_channels=5)
     assert len(stack.layers) == 8
     assert stack.layers[-1].out_channels == 5

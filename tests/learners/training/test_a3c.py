@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import multiprocessing as mp
 import os
+import re
 import signal
 import time
 
@@ -76,9 +77,11 @@ def test_a_silent_worker_is_killed_and_named_with_the_timeout_it_passed(tmp_path
     workers.procs[0], workers.last_seen[0] = hung, time.monotonic() - 5.0
     with pytest.raises(
         TrainingError,
-        match=r"worker 0 died \(no report for [5-9] s, over worker_timeout_s=1 \(hung",
-    ):
+        match=r"worker 0 died \(no report for \d+ s, over worker_timeout_s=1 \(hung",
+    ) as raised:
         workers.check()
+    silent = re.search(r"for (\d+) s", str(raised.value))
+    assert silent and int(silent.group(1)) >= 5  # the time it was silent
     assert not hung.is_alive() and hung.exitcode == -signal.SIGKILL
 
 

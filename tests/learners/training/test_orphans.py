@@ -21,18 +21,26 @@ if __name__ == "__main__":
 """
 
 
-def children(pid: int) -> list[int]:
-    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout
-    return [int(p) for p in out.split()]
+def spawned_children(pid: int) -> list[int]:
+    """The children of ``pid`` started by multiprocessing's spawn, from /proc (a child may
+    end while it is read: it is then none of them)."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            parent = int(stat.read_text().rsplit(")", 1)[1].split()[1])  # field 4
+            if parent == pid and "spawn_main" in (stat.parent / "cmdline").read_text():
+                found.append(int(stat.parent.name))
+        except (OSError, IndexError, ValueError):
+            continue
+    return found
 
 
 def alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
-    except ProcessLookupError:
+        return "State:\tZ" not in Path(f"/proc/{pid}/status").read_text()
+    except (ProcessLookupError, FileNotFoundError):
         return False
-    status = Path(f"/proc/{pid}/status")
-    return not (status.exists() and "State:\tZ" in status.read_text())
 
 
 def test_workers_exit_when_the_trainer_is_killed(tmp_path):
@@ -45,11 +53,7 @@ def test_workers_exit_when_the_trainer_is_killed(tmp_path):
         while time.monotonic() < deadline and not workers:
             time.sleep(0.5)
             # the spawn start method adds a resource tracker; the worker is the busy child
-            workers = [
-                p
-                for p in children(proc.pid)
-                if "spawn_main" in Path(f"/proc/{p}/cmdline").read_text()
-            ]
+            workers = spawned_children(proc.pid)
         assert workers, "the worker never started"
         time.sleep(3)  # let it train
         proc.send_signal(signal.SIGKILL)

@@ -46,7 +46,10 @@ def tiny_spec(**a3c_overrides) -> TrainSpec:
 
 @pytest.fixture(scope="module", autouse=True)
 def local_ray():
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    # A new local instance (never a cluster RAY_ADDRESS names) with no GPU, whatever the
+    # machine has: the GPU test below counts on no node having one.
+    ray.init(address="local", num_cpus=2, num_gpus=0, include_dashboard=False,
+             log_to_driver=False)  # fmt: skip
     yield
     ray.shutdown()
 
