@@ -114,7 +114,8 @@ class ProcessWorkers:
             if proc.is_alive():
                 proc.kill()
                 proc.join(timeout=5)
-                why = f"no report for {silent:.0f} s, over worker_timeout_s={cfg.worker_timeout_s:g} (hung); killed"
+                why = (f"no report for {silent:.0f} s, over "
+                       f"worker_timeout_s={cfg.worker_timeout_s:g} (hung); killed")  # fmt: skip
             else:
                 why = death_reason(proc.exitcode, error)
             count_restart(self.state, rank, f"died ({why})", "restarting it", error or "")

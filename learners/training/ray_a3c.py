@@ -262,7 +262,7 @@ class RayLearner:
                 self.retry_at[rank] = now + RETRY_S
                 return
             self.deaths[rank] = self.state.spec.a3c.max_restarts + 1  # force a new actor
-            self.failed(rank, f"its actor did not come back in {limit:.0f} s")
+            self.failed(rank, f"its actor did not come back within worker_timeout_s={limit:g}")
             return
         self.down_since.setdefault(rank, now)
         self.deaths[rank] += 1

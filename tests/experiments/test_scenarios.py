@@ -472,8 +472,10 @@ def test_a_killed_train_command_checkpoints_and_says_so_in_one_line(tmp_path):
     finally:
         proc.kill()
     assert proc.returncode == -signal.SIGTERM, stderr  # ended by the signal, not exit(143)
-    assert "Traceback" not in stderr  # a library's warning may come before the last line
-    assert stderr.strip().splitlines()[-1] == "mjnav train: terminated (SIGTERM)"
+    lines = stderr.strip().splitlines()  # a library's warning may come before the last line
+    assert "Traceback" not in stderr and lines, stderr
+    assert lines[-1] == "mjnav train: terminated (SIGTERM)"
+    assert sum(line.startswith("mjnav") for line in lines) == 1  # the command's one line
     step = load_checkpoint(out / "checkpoint.pt")["counters"]["step"]
     assert step >= 30 and f"interrupted at step {step:,}" in stdout
     assert main(["train", str(path), "--variant", "none", "--total-steps", str(step + 10),
