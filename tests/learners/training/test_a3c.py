@@ -75,13 +75,12 @@ def test_a_silent_worker_is_killed_and_named_with_the_timeout_it_passed(tmp_path
     hung = workers.ctx.Process(target=time.sleep, args=(60,), daemon=True)
     hung.start()
     workers.procs[0], workers.last_seen[0] = hung, time.monotonic() - 5.0
-    with pytest.raises(
-        TrainingError,
-        match=r"worker 0 died \(no report for \d+ s, over worker_timeout_s=1 \(hung",
-    ) as raised:
+    with pytest.raises(TrainingError) as raised:
         workers.check()
-    silent = re.search(r"for (\d+) s", str(raised.value))
-    assert silent and int(silent.group(1)) >= 5  # the time it was silent
+    found = re.search(
+        r"worker 0 died \(no report for (\d+) s, over worker_timeout_s=1 \(hung", str(raised.value)
+    )
+    assert found and int(found.group(1)) >= 5, raised.value  # the limit, and how long it was silent
     assert not hung.is_alive() and hung.exitcode == -signal.SIGKILL
 
 
