@@ -184,6 +184,7 @@ def supervise(
             on_update(workers)
 
     while c.step < cfg.total_steps:
+        loop.poll()
         if loop.out_of_time():
             workers.stop.value = 1  # the wall-clock budget is spent: workers finish their update
             break

@@ -398,6 +398,7 @@ def learn(
         if budget_left():
             learner.submit(rank)
     while learner.busy():
+        loop.poll()
         got = learner.next_result(POLL_S)
         if got is None:
             continue

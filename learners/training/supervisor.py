@@ -179,6 +179,7 @@ class RunLoop:
 
     def __init__(self, state: RunState, writer: Any, quiet: bool, desc: str):
         self.state, self.writer = state, writer
+        self.signals = HeldSignals(active=False)  # until ``stopping``
         c, cfg = state.counters, state.spec.a3c
         self.bar = tqdm(total=cfg.total_steps, initial=c.step, unit="step", disable=quiet,
                         desc=desc)  # fmt: skip
@@ -213,7 +214,7 @@ class RunLoop:
     ) -> None:
         """One update's report: count it, then ``counted()`` (the trainer's own reaction:
         share the counters with the workers, hand out the next task, test hooks), then
-        log, and evaluate or checkpoint when due."""
+        log, evaluate or checkpoint when due, and ``poll()``."""
         c, cfg = self.state.counters, self.state.spec.a3c
         self.count(steps, len(episodes), updates)
         if counted is not None:
@@ -227,6 +228,7 @@ class RunLoop:
         if time.monotonic() - self.last_checkpoint > cfg.checkpoint_every_s:
             save(self.state)
             self.last_checkpoint = time.monotonic()
+        self.poll()
 
     def count(self, steps: int, episodes: int, updates: int) -> None:
         """Add an update's steps, finished episodes and optimizer steps to the counters."""
@@ -239,16 +241,22 @@ class RunLoop:
         """Run the trainer's loop inside: ``stop()`` ends its workers on the way out (and
         counts the updates they report while stopping); after a KeyboardInterrupt (Ctrl-C,
         or SIGTERM under the CLI) the run is then checkpointed as it stands, so that
-        resuming loses nothing, and the interrupt goes on. A second Ctrl-C or SIGTERM
-        waits until the checkpoint is written, and an error in ``stop()`` does not skip it."""
+        resuming loses nothing, and the interrupt goes on.
+
+        Inside, SIGINT and SIGTERM are held (``HeldSignals``) and raised where the loop
+        calls ``poll()`` (every update and every pass of the trainer's loop) or at its
+        end: the run's state is whole there. A second Ctrl-C or SIGTERM waits until the
+        checkpoint is written, and an error in ``stop()`` does not skip it."""
         interrupted = False
+        self.signals = HeldSignals()
         try:
-            yield
+            with self.signals:
+                yield
         except KeyboardInterrupt:
             interrupted = True
             raise
         finally:
-            with deferred_signals(interrupted):
+            with HeldSignals():
                 try:
                     stop()
                 finally:
@@ -263,6 +271,10 @@ class RunLoop:
                             "resumes from it"
                         )
 
+    def poll(self) -> None:
+        """Raise a SIGINT or SIGTERM held since the last poll (``stopping``)."""
+        self.signals.poll()
+
     def finish(self) -> dict[str, Any]:
         """The last evaluation (made now unless one was made at this step) and checkpoint."""
         self.bar.close()
@@ -274,28 +286,68 @@ class RunLoop:
         return self.row
 
 
-@contextmanager
-def deferred_signals(active: bool) -> Iterator[None]:
-    """With ``active`` (in the main thread), a SIGINT or SIGTERM that comes during the block
-    is held and raised when it ends, through the handler that was in place.
+class HeldSignals:
+    """SIGINT and SIGTERM, held inside the block and raised where its owner is ready.
 
-    Handlers, not the signal mask: the kernel hands a process's signal to any thread that
-    does not block it (tqdm's monitor, TensorBoard's writer), and Python then runs the
-    handler in the main thread all the same."""
-    if not active or threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    held: list[int] = []
-    kinds = (signal.SIGINT, signal.SIGTERM)
-    previous = {kind: signal.signal(kind, lambda signum, frame: held.append(signum))
-                for kind in kinds}  # fmt: skip
-    try:
-        yield
-    finally:
-        for kind, handler in previous.items():
+    Inside, either signal is only noted; ``poll()`` and the end of the block raise it
+    through the handler that was in place before (Python's KeyboardInterrupt for
+    SIGINT; under mjnav's CLI, its SIGTERM exception), so the exception comes where the
+    program's state is whole. Raised by the handler itself, it came anywhere: inside
+    TensorBoard's queue, whose locks it left inconsistent (the writer thread missed the
+    wake-up of ``close()``, and the command hung after its checkpoint), or inside
+    library code that let it pass unseen (the run trained on after the signal). Under
+    load, 4 of 220 SIGTERMs sent to a training command were lost or hung it that way.
+
+    Active in the main thread only; a signal that is ignored (``nohup``) or handled
+    outside Python is left as it is. Handlers, not the signal mask: the kernel hands a
+    process's signal to any thread that does not block it (tqdm's monitor,
+    TensorBoard's writer), and Python then runs the handler in the main thread all the
+    same."""
+
+    KINDS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self, active: bool = True):
+        self.active = active and threading.current_thread() is threading.main_thread()
+        self.noted: list[int] = []
+        self.previous: dict[int, Any] = {}
+
+    def __enter__(self) -> HeldSignals:
+        self._hold()
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self._release()
+        self._raise()
+
+    def poll(self) -> None:
+        """Raise the signal held (the first, if both came), and hold again after it
+        should its handler return."""
+        if self.noted:
+            self._release()
+            self._raise()
+            self._hold()
+
+    def _note(self, signum: int, frame: object) -> None:
+        self.noted.append(signum)
+
+    def _hold(self) -> None:
+        if not self.active:
+            return
+        for kind in self.KINDS:
+            handler = signal.getsignal(kind)
+            if handler is not None and handler != signal.SIG_IGN:
+                self.previous[kind] = signal.signal(kind, self._note)
+
+    def _release(self) -> None:
+        while self.previous:
+            kind, handler = self.previous.popitem()
             signal.signal(kind, handler)
-        if held:
-            signal.raise_signal(held[0])
+
+    def _raise(self) -> None:
+        if self.noted:
+            signum = self.noted[0]
+            self.noted.clear()
+            signal.raise_signal(signum)
 
 
 def evaluate_now(state: RunState) -> dict[str, Any]:

@@ -4,6 +4,7 @@ import pytest
 
 from learners.training.config import TrainSpec
 from learners.training.supervisor import (
+    HeldSignals,
     RunLoop,
     TrainingError,
     build,
@@ -145,3 +146,88 @@ def test_resuming_evaluates_at_once_when_the_last_boundary_has_no_curve_row(tmp_
     assert RunLoop(state, None, quiet=True, desc="test").next_eval == 200
     (tmp_path / "metrics.csv").write_text("step,agent_steps\n100,200\n200,400\n")
     assert RunLoop(state, None, quiet=True, desc="test").next_eval == 300
+
+
+class Stop(KeyboardInterrupt):
+    """What a caller's SIGTERM handler raises (as mjnav's CLI does)."""
+
+
+def raise_stop(signum, frame) -> None:
+    raise Stop
+
+
+def test_a_held_signal_is_raised_at_poll_through_the_handler_before_it():
+    import os
+    import signal
+
+    previous = signal.signal(signal.SIGTERM, raise_stop)
+    try:
+        done: list[str] = []
+        with pytest.raises(Stop), HeldSignals() as held:
+            os.kill(os.getpid(), signal.SIGTERM)
+            done.append("after the signal")  # not cut where the signal came
+            held.poll()
+            done.append("after poll")
+        assert done == ["after the signal"]
+        assert signal.getsignal(signal.SIGTERM) is raise_stop
+        with pytest.raises(Stop), HeldSignals():  # or at the end of the block
+            os.kill(os.getpid(), signal.SIGTERM)
+            done.append("to the end")
+        assert done[-1] == "to the end" and signal.getsignal(signal.SIGTERM) is raise_stop
+        with HeldSignals(active=False):  # inactive: the handler as it was
+            assert signal.getsignal(signal.SIGTERM) is raise_stop
+            with pytest.raises(Stop):
+                os.kill(os.getpid(), signal.SIGTERM)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def test_an_ignored_signal_stays_ignored_while_others_are_held():
+    import os
+    import signal
+
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # as under nohup
+    try:
+        with HeldSignals() as held:
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+            assert signal.getsignal(signal.SIGTERM) is not signal.SIG_IGN
+            os.kill(os.getpid(), signal.SIGINT)
+            held.poll()  # nothing held: it was ignored
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def test_a_sigterm_during_an_update_is_raised_after_it_is_counted_and_logged(tmp_path):
+    """The regression of a hang: SIGTERM raised from its handler inside TensorBoard's
+    queue left it inconsistent, and closing the writer then waited forever. Under
+    ``stopping``, a signal that comes while a scalar is written is raised after the
+    update is whole (counted, logged), and the run is checkpointed."""
+    import os
+    import signal
+
+    from learners.training.checkpoint import load_checkpoint
+
+    class Writer:  # a TensorBoard writer that receives SIGTERM in its first call
+        def __init__(self) -> None:
+            self.tags: list[str] = []
+
+        def add_scalar(self, tag: str, value: float, step: int) -> None:
+            if not self.tags:
+                os.kill(os.getpid(), signal.SIGTERM)
+            self.tags.append(tag)
+
+    writer = Writer()
+    state = build(spec(total_steps=10_000), tmp_path)
+    loop = RunLoop(state, writer, quiet=True, desc="test")
+    episode = {"reward": 1.0, "team_success": 1.0, "timeout": 0.0, "spl": 1.0,
+               "episode_length": 3.0}  # fmt: skip
+    previous = signal.signal(signal.SIGTERM, raise_stop)
+    try:
+        with pytest.raises(Stop), loop.stopping(lambda: None):
+            loop.record(40, [episode], {"total": 0.5, "policy": 0.1})
+            pytest.fail("the held SIGTERM was not raised at the update's end")
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert len(writer.tags) == 9 and writer.tags[-1] == "charts/episode_length"
+    assert load_checkpoint(tmp_path / "checkpoint.pt")["counters"]["step"] == 40
