@@ -243,20 +243,22 @@ class RunLoop:
         or SIGTERM under the CLI) the run is then checkpointed as it stands, so that
         resuming loses nothing, and the interrupt goes on.
 
-        Inside, SIGINT and SIGTERM are held (``HeldSignals``) and raised where the loop
-        calls ``poll()`` (every update and every pass of the trainer's loop) or at its
-        end: the run's state is whole there. A second Ctrl-C or SIGTERM waits until the
-        checkpoint is written, and an error in ``stop()`` does not skip it."""
+        Throughout, SIGINT and SIGTERM are held (``HeldSignals``): the loop takes one
+        where it calls ``poll()`` (every update and every pass of the trainer's loop),
+        where the run's state is whole; a second before that is taken at once. One that
+        comes while stopping waits until the checkpoint is written (a second, again, is
+        taken at once), and an error in ``stop()`` does not skip the checkpoint. A signal
+        held to the end is raised over the loop's own outcome, an error or a finished run
+        alike: the caller asked to stop."""
         interrupted = False
         self.signals = HeldSignals()
-        try:
-            with self.signals:
+        with self.signals:
+            try:
                 yield
-        except KeyboardInterrupt:
-            interrupted = True
-            raise
-        finally:
-            with HeldSignals():
+            except KeyboardInterrupt:
+                interrupted = True
+                raise
+            finally:
                 try:
                     stop()
                 finally:
@@ -289,21 +291,25 @@ class RunLoop:
 class HeldSignals:
     """SIGINT and SIGTERM, held inside the block and raised where its owner is ready.
 
-    Inside, either signal is only noted; ``poll()`` and the end of the block raise it
-    through the handler that was in place before (Python's KeyboardInterrupt for
-    SIGINT; under mjnav's CLI, its SIGTERM exception), so the exception comes where the
-    program's state is whole. Raised by the handler itself, it came anywhere: inside
-    TensorBoard's queue, whose locks it left inconsistent (the writer thread missed the
-    wake-up of ``close()``, and the command hung after its checkpoint), or inside
-    library code that let it pass unseen (the run trained on after the signal). With
-    two busy loops beside it, 3 of 115 SIGTERMs sent to a training command hung it or
-    were lost that way; held, 0 of 112.
+    Inside, either signal is noted; ``poll()`` and the end of the block raise it through
+    the handler that was in place before (Python's KeyboardInterrupt for SIGINT; under
+    mjnav's CLI, its SIGTERM exception), so the exception comes where the program's
+    state is whole. Raised by the handler itself, it came anywhere: inside TensorBoard's
+    queue, whose locks it left inconsistent (the writer thread missed the wake-up of
+    ``close()``, and the command hung after its checkpoint), or inside library code that
+    let it pass unseen (the run trained on after the signal). With two busy loops beside
+    it, 3 of 115 SIGTERMs sent to a training command hung it or were lost that way;
+    held, 0 of 112. A second signal before the first is raised is raised at once, where
+    the program is, and the hold ends: a block stuck before its next ``poll()`` can
+    still be stopped.
 
-    Active in the main thread only; a signal that is ignored (``nohup``) or handled
-    outside Python is left as it is. Handlers, not the signal mask: the kernel hands a
-    process's signal to any thread that does not block it (tqdm's monitor,
-    TensorBoard's writer), and Python then runs the handler in the main thread all the
-    same."""
+    ``poll()`` calls the handler with the hold still in place, so that a signal during
+    the cleanup its exception starts is held too. Active in the main thread only; a
+    signal that is ignored (SIGINT in a job that a non-interactive shell starts with
+    ``&``) or handled outside Python is left as it is. Handlers, not the signal mask:
+    the kernel hands a process's signal to any thread that does not block it (tqdm's
+    monitor, TensorBoard's writer), and Python then runs the handler in the main thread
+    all the same."""
 
     KINDS = (signal.SIGINT, signal.SIGTERM)
 
@@ -313,42 +319,61 @@ class HeldSignals:
         self.previous: dict[int, Any] = {}
 
     def __enter__(self) -> HeldSignals:
-        self._hold()
+        if self.active:
+            try:
+                for kind in self.KINDS:
+                    handler = signal.getsignal(kind)
+                    if handler is not None and handler != signal.SIG_IGN:
+                        self.previous[kind] = signal.signal(kind, self._note)
+            except BaseException:  # a signal pending from before, raised by signal.signal
+                self._release()
+                raise
         return self
 
     def __exit__(self, *exc_info: object) -> None:
-        self._release()
-        self._raise()
-
-    def poll(self) -> None:
-        """Raise the signal held (the first, if both came), and hold again after it
-        should its handler return."""
-        if self.noted:
-            self._release()
-            self._raise()
-            self._hold()
-
-    def _note(self, signum: int, frame: object) -> None:
-        self.noted.append(signum)
-
-    def _hold(self) -> None:
-        if not self.active:
-            return
-        for kind in self.KINDS:
-            handler = signal.getsignal(kind)
-            if handler is not None and handler != signal.SIG_IGN:
-                self.previous[kind] = signal.signal(kind, self._note)
-
-    def _release(self) -> None:
-        while self.previous:
-            kind, handler = self.previous.popitem()
-            signal.signal(kind, handler)
-
-    def _raise(self) -> None:
+        handlers = self._release()
         if self.noted:
             signum = self.noted[0]
             self.noted.clear()
-            signal.raise_signal(signum)
+            self._call(handlers[signum], signum)
+
+    def poll(self) -> None:
+        """Raise the signal held (the first, if both came) through its handler."""
+        if self.noted:
+            signum = self.noted[0]
+            self.noted.clear()
+            self._call(self.previous[signum], signum)
+
+    def _note(self, signum: int, frame: object) -> None:
+        if not self.noted:
+            self.noted.append(signum)
+            return
+        self.noted.clear()  # asked again: now, wherever the program is
+        self._call(self._release()[signum], signum, frame)
+
+    def _release(self) -> dict[int, Any]:
+        """Put the handlers back; the ones that were replaced."""
+        handlers = dict(self.previous)
+        while self.previous:
+            kind, handler = self.previous.popitem()
+            signal.signal(kind, handler)
+        return handlers
+
+    def _call(self, handler: Any, signum: int, frame: object = None) -> None:
+        if callable(handler):
+            handler(signum, frame)
+        else:  # SIG_DFL: the default action, ending the process
+            with self._released():
+                signal.raise_signal(signum)
+
+    @contextmanager
+    def _released(self) -> Iterator[None]:
+        handlers = self._release()
+        try:
+            yield
+        finally:
+            for kind in handlers:
+                self.previous[kind] = signal.signal(kind, self._note)
 
 
 def evaluate_now(state: RunState) -> dict[str, Any]:

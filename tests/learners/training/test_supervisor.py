@@ -182,11 +182,31 @@ def test_a_held_signal_is_raised_at_poll_through_the_handler_before_it():
         signal.signal(signal.SIGTERM, previous)
 
 
+def test_a_second_signal_before_the_first_is_raised_is_raised_at_once():
+    """A block stuck before its next ``poll()`` can still be stopped: asked twice, the
+    handler runs where the program is, and the hold ends."""
+    import os
+    import signal
+
+    previous = signal.signal(signal.SIGTERM, raise_stop)
+    try:
+        done: list[str] = []
+        with pytest.raises(Stop), HeldSignals():
+            os.kill(os.getpid(), signal.SIGTERM)
+            done.append("held")
+            os.kill(os.getpid(), signal.SIGTERM)
+            done.append("not held")
+        assert done == ["held"] and signal.getsignal(signal.SIGTERM) is raise_stop
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def test_an_ignored_signal_stays_ignored_while_others_are_held():
     import os
     import signal
 
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # as under nohup
+    sigterm = signal.getsignal(signal.SIGTERM)
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # as in a job started with `&`
     try:
         with HeldSignals() as held:
             assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
@@ -194,6 +214,7 @@ def test_an_ignored_signal_stays_ignored_while_others_are_held():
             os.kill(os.getpid(), signal.SIGINT)
             held.poll()  # nothing held: it was ignored
         assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        assert signal.getsignal(signal.SIGTERM) is sigterm
     finally:
         signal.signal(signal.SIGINT, previous)
 
@@ -223,11 +244,13 @@ def test_a_sigterm_during_an_update_is_raised_after_it_is_counted_and_logged(tmp
     episode = {"reward": 1.0, "team_success": 1.0, "timeout": 0.0, "spl": 1.0,
                "episode_length": 3.0}  # fmt: skip
     previous = signal.signal(signal.SIGTERM, raise_stop)
+    after: list[str] = []
     try:
         with pytest.raises(Stop), loop.stopping(lambda: None):
             loop.record(40, [episode], {"total": 0.5, "policy": 0.1})
-            pytest.fail("the held SIGTERM was not raised at the update's end")
+            after.append("the update returned")  # the SIGTERM is raised at its end instead
     finally:
         signal.signal(signal.SIGTERM, previous)
+    assert after == []
     assert len(writer.tags) == 9 and writer.tags[-1] == "charts/episode_length"
     assert load_checkpoint(tmp_path / "checkpoint.pt")["counters"]["step"] == 40
