@@ -315,7 +315,7 @@ class HeldSignals:
 
     def __init__(self, active: bool = True):
         self.active = active and threading.current_thread() is threading.main_thread()
-        self.noted: list[int] = []
+        self.noted: int | None = None  # the first signal since the last raise
         self.previous: dict[int, Any] = {}
 
     def __enter__(self) -> HeldSignals:
@@ -331,24 +331,22 @@ class HeldSignals:
         return self
 
     def __exit__(self, *exc_info: object) -> None:
-        handlers = self._release()
-        if self.noted:
-            signum = self.noted[0]
-            self.noted.clear()
-            self._call(handlers[signum], signum)
+        self._raise(self._release())
 
     def poll(self) -> None:
         """Raise the signal held (the first, if both came) through its handler."""
-        if self.noted:
-            signum = self.noted[0]
-            self.noted.clear()
-            self._call(self.previous[signum], signum)
+        self._raise(self.previous)
+
+    def _raise(self, handlers: dict[int, Any]) -> None:
+        if self.noted is not None:
+            signum, self.noted = self.noted, None
+            self._call(handlers[signum], signum)
 
     def _note(self, signum: int, frame: object) -> None:
-        if not self.noted:
-            self.noted.append(signum)
+        if self.noted is None:
+            self.noted = signum
             return
-        self.noted.clear()  # asked again: now, wherever the program is
+        self.noted = None  # asked again: now, wherever the program is
         self._call(self._release()[signum], signum, frame)
 
     def _release(self) -> dict[int, Any]:
