@@ -26,6 +26,7 @@ from typing import Any
 
 import torch.multiprocessing as mp
 
+from learners.training.child_signals import interrupts_blocked_for_children
 from learners.training.config import A3CConfig, TrainSpec, training_progress
 from learners.training.supervisor import (
     RunLoop,
@@ -77,7 +78,8 @@ class ProcessWorkers:
             args=(rank, seed, spec, self.state.models, self.state.optimizer, self.steps,
                   self.stop, writer, self.progress),
         )  # fmt: skip
-        proc.start()
+        with interrupts_blocked_for_children():  # a Ctrl-C while it starts up is ignored
+            proc.start()
         writer.close()  # the parent keeps the reading end only
         if rank in self.conns:
             self.conns[rank].close()

@@ -23,16 +23,15 @@ policy keep learning.
 Reports go to the parent through this worker's own pipe (one writer per pipe, so a
 worker killed mid-write can block no other): ``("update", rank, payload)`` after every
 update (steps taken, finished episodes, losses), ``("error", rank, traceback)`` when
-the worker fails, just before it exits with code 1. A worker ignores SIGINT (the parent
-stops it through ``stop``) and exits quietly with code 1 when its pipe is broken (the
-parent is gone).
+the worker fails, just before it exits with code 1. A worker ignores SIGINT from its
+start (``learners.training.child_signals``; the parent stops it through ``stop``) and
+exits quietly with code 1 when its pipe is broken (the parent is gone).
 """
 
 from __future__ import annotations
 
 import contextlib
 import multiprocessing as mp
-import signal
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -46,6 +45,7 @@ from learners.evaluation.metrics import batch_episode_metrics
 from learners.networks.normalization import load_statistics, statistics
 from learners.networks.policy import PolicyOutput, make_policies, set_listening
 from learners.networks.team import TeamCarry, choose_moves, sent_bits, team_step
+from learners.training.child_signals import ignore_interrupts
 from learners.training.config import (
     A3CConfig,
     TrainSpec,
@@ -366,7 +366,8 @@ def worker_main(
     """
     # Ctrl-C reaches the whole process group: the parent alone decides, by setting
     # ``stop``, so that it can checkpoint after its workers have ended their update.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # The parent started this process with SIGINT blocked (``child_signals``).
+    ignore_interrupts()
     try:
         run_worker(rank, seed, spec, shared, optimizer, steps, stop, conn, progress)
     except ParentGone:

@@ -269,14 +269,18 @@ def run_jobs(jobs: Sequence[Job], workers: int, log: Callable[[str], None]) -> N
     import multiprocessing
     from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 
+    from learners.training.child_signals import interrupts_blocked_for_children
+
     context = multiprocessing.get_context("spawn")  # never fork torch or a renderer
     size = min(workers, len(jobs))
     pool = ProcessPoolExecutor(size, mp_context=context, initializer=_worker_init)
     try:
         futures = {}
-        for job in jobs:
-            log(f"{job.label} (queued for {size} worker processes)")
-            futures[pool.submit(_run_job, job)] = job
+        # The pool starts its processes in ``submit``: they inherit SIGINT blocked.
+        with interrupts_blocked_for_children():
+            for job in jobs:
+                log(f"{job.label} (queued for {size} worker processes)")
+                futures[pool.submit(_run_job, job)] = job
         pending = set(futures)
         while pending:
             done, pending = wait(pending, return_when=FIRST_EXCEPTION)
@@ -291,11 +295,11 @@ def run_jobs(jobs: Sequence[Job], workers: int, log: Callable[[str], None]) -> N
 
 
 def _worker_init() -> None:
-    import signal
-
     import torch
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C: the parent ends the pool
+    from learners.training.child_signals import ignore_interrupts
+
+    ignore_interrupts()  # Ctrl-C: the parent ends the pool
     torch.set_num_threads(1)
 
 

@@ -513,6 +513,27 @@ def test_an_interrupted_job_pool_ends_its_workers_at_once():
     assert len(log) == 3 and not any("finished" in line for line in log)
 
 
+def test_a_ctrl_c_while_the_pool_starts_its_workers_does_not_kill_them():
+    """Ctrl-C reaches the pool's processes too: one sent while they start up (before
+    their initializer ignores it) leaves them running their jobs."""
+    jobs = [Job(f"[eval] sleep {i}", time.sleep, (0.2,)) for i in range(3)]
+    log: list[str] = []
+
+    def interrupt_children(line: str) -> None:  # each queued line: just after a spawn
+        log.append(line)
+        for child in mp.active_children():
+            os.kill(child.pid, signal.SIGINT)
+
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal
+    try:
+        run_jobs(jobs, workers=2, log=interrupt_children)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert sorted(line for line in log if "finished" in line) == [
+        f"[eval] sleep {i}: finished in 0 s" for i in range(3)
+    ]
+
+
 def test_overrides_replace_base_values_and_are_checked(tmp_path):
     from mjnav.experiments.scenario import parse_override
 

@@ -143,6 +143,27 @@ def test_reports_read_but_not_handled_when_interrupted_are_returned_by_shutdown(
     assert workers.shutdown() == [first, second] and not workers.unread
 
 
+def test_a_ctrl_c_while_a_worker_starts_up_does_not_kill_it(tmp_path):
+    """Ctrl-C reaches the workers too: one sent before the spawned worker has imported
+    torch and reached ``worker_main`` is ignored, as one sent later is."""
+    # Under `cmd &` the suite inherits SIGINT ignored, and so would the worker: a Python
+    # handler in the parent gives the worker Python's default one, as in a terminal.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    workers = ProcessWorkers(build(tiny_spec(total_steps=100_000), tmp_path))
+    try:
+        workers.start(0)
+        os.kill(workers.procs[0].pid, signal.SIGINT)  # milliseconds into its start-up
+        deadline = time.monotonic() + 120
+        while not workers.unread and time.monotonic() < deadline:
+            workers.unread.extend(workers.receive(timeout=0.5))
+            assert workers.procs[0].exitcode is None, workers.procs[0].exitcode
+        assert [kind for kind, _, _ in workers.unread][:1] == ["update"]
+    finally:
+        workers.shutdown()
+        signal.signal(signal.SIGINT, previous)
+    assert workers.procs[0].exitcode == 0  # stopped by the parent, not by the Ctrl-C
+
+
 def test_a_worker_whose_trainer_is_gone_exits_with_code_1_and_no_second_error(tmp_path):
     spec = tiny_spec()
     state = build(spec, tmp_path)
