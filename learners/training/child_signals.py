@@ -12,9 +12,16 @@ trainer then counts as a worker death.
 are started: the blocked mask is inherited through ``fork`` and ``exec``, so a child
 starts with SIGINT blocked, and one sent meanwhile waits, pending. The child's
 ``ignore_interrupts`` then ignores SIGINT and unblocks it, which discards the pending
-one. The parent loses nothing: a SIGINT sent to it while its thread blocks it is taken
+one. multiprocessing's resource tracker is started first: starting it unblocks SIGINT
+in the thread that starts it, which would undo the block for the first child of a
+fresh process.
+
+The parent loses no interrupt: one sent to it while its thread blocks SIGINT is taken
 by another of its threads or waits until the block ends, and Python runs its handler in
-the main thread either way.
+the main thread either way. It can be delayed: ``Process.start`` writes the pickled
+process to the child's pipe, and a payload over the pipe's 64 KiB (a spec with many
+agents) waits until the child has imported torch to read it; two Ctrl-Cs in that time
+count as one.
 """
 
 from __future__ import annotations
@@ -22,6 +29,7 @@ from __future__ import annotations
 import signal
 from collections.abc import Iterator
 from contextlib import contextmanager
+from multiprocessing import resource_tracker
 
 __all__ = ["ignore_interrupts", "interrupts_blocked_for_children"]
 
@@ -29,8 +37,10 @@ __all__ = ["ignore_interrupts", "interrupts_blocked_for_children"]
 @contextmanager
 def interrupts_blocked_for_children() -> Iterator[None]:
     """Block SIGINT in this thread inside the block; children started here inherit it."""
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
+    resource_tracker.ensure_running()  # not inside the block: starting it unblocks SIGINT
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, ())  # the mask as it is
+    try:  # an interrupt raised while SIGINT is being blocked still restores the mask
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, previous)

@@ -529,9 +529,8 @@ def test_a_ctrl_c_while_the_pool_starts_its_workers_does_not_kill_them():
         run_jobs(jobs, workers=2, log=interrupt_children)
     finally:
         signal.signal(signal.SIGINT, previous)
-    assert sorted(line for line in log if "finished" in line) == [
-        f"[eval] sleep {i}: finished in 0 s" for i in range(3)
-    ]
+    finished = sorted(line.split(":")[0] for line in log if "finished in" in line)
+    assert finished == [f"[eval] sleep {i}" for i in range(3)]  # every job ran to its end
 
 
 def test_overrides_replace_base_values_and_are_checked(tmp_path):
