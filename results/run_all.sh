@@ -108,9 +108,9 @@ for name in paper_fig2_abstraction_8m paper_fig3_generalization_8m paper_fig4_re
   # Figs. 3, 4 and 5 on the same 8M budget (Fig. 3 and Fig. 4's all14 on Fig. 2's 8M
   # policies): 32 min (Fig. 3, evaluation only, session 24); Fig. 4's local8 and remote4
   # train faster than all14 (seeds 0 / 1, sessions 25-26: local8 5,625 / 4,677 s, remote4
-  # 6,233 / 5,842 s of training), Fig. 5's four MLP runs a seed take what Fig. 2's mlp took (2.3-3.2 h each at
-  # 700-970 decision steps/s): about 3.3 h (Fig. 4) and 9-13 h (Fig. 5) of training a
-  # seed. Each sitting keeps what it made, finished or not.
+  # 6,233 / 5,842 s of training), Fig. 5's four MLP runs a seed took 4,548-9,221 s each
+  # (22.8 h for its twelve, sessions 28-37): about 3.3 h (Fig. 4) and 6-9 h (Fig. 5) of
+  # training a seed. Each sitting keeps what it made, finished or not.
   restore "$name"
   status=0
   mjnav run "$name" --eval-workers 2 --quiet || status=$?
