@@ -1,24 +1,38 @@
-"""Statistics behind the paper's verdicts: bootstrap intervals and mutual information.
+"""Statistics behind the paper's verdicts: inference over seeds and mutual information.
 
-Pure numpy, apart from torch and the simulators.
+Pure numpy and scipy, apart from torch and the simulators.
 
-**Bootstrap over seeds and episodes** (``bootstrap_difference``). A variant's figure is
-a mean over training seeds of a mean over evaluation episodes. Both vary: a seed is one
-training run, an episode one maze. The two-level (hierarchical) bootstrap redraws both.
-Each replicate:
-- draws S seed slots with replacement;
-- draws, in each drawn slot, the episodes with replacement;
-- takes the mean over the drawn slots of the mean over the drawn episodes.
+**Inference over seeds** (``seed_t_test``). A variant's figure is a mean over training
+seeds of a mean over evaluation episodes. A seed is one sample of the training process
+(the same seed does not even give the same run: asynchronous updates interleave
+differently), so the seeds are the units of a comparison. Two variants are compared
+seed by seed (seed s beside seed s, on the same mazes), one difference of episode
+means per seed; each difference holds its episodes' noise as well as the seed's, so
+the spread of the differences is the whole uncertainty. The interval is Student's t
+over those differences, with n − 1 degrees of freedom:
 
-Two variants are compared on the same draws:
-- the same seed slots (slot k of each side: the caller pairs them, e.g. seed s beside
-  seed s in ``mjnav.experiments.reports.verdicts``);
-- the same episode indices (episode k is the same maze for every variant, so the
-  comparison is paired over mazes).
+    mean ± t(0.975, n − 1) · s / √n
 
-The 95% interval of the difference is the 2.5th to 97.5th percentile of the replicates.
-With S seeds the seed level has only S^S distinct draws. Three seeds give a coarse,
-wide interval; that is the honest width of three training runs.
+It is exact when the per-seed differences are normal and close to it otherwise; a
+bootstrap over 3 seeds is not (a resample of one seed three times is 1/27 of the
+draws, so the 95% interval is about the range of the three differences, and
+it covers a true null 76% of the time: 2,000 simulated nulls, 3 seeds). A studentized
+bootstrap needs more seeds than its pivot has distinct resamples (10 for 3 seeds) and
+is unstable here. Below 2 seeds there is no spread and no test.
+
+**Many comparisons** (``holm``). A figure decides several comparisons at once; Holm's
+step-down adjustment keeps the chance of any false verdict among them at 5% (the
+family-wise error rate), for any dependence between them. The paper's claims are few
+and each verdict stands on its own, so family-wise control, not the false discovery
+rate of Benjamini–Hochberg (which suits screening many exploratory comparisons), is
+what "supported" should mean.
+
+**Power** (``minimum_detectable_effect``, ``seeds_needed``). For a two-sided t test of
+the per-seed differences at level α, the power at a true effect δ with spread σ over n
+seeds is that of the noncentral t with n − 1 degrees of freedom and noncentrality
+δ√n / σ. The minimum detectable effect is the δ with 80% power at the n seeds a
+comparison has; ``seeds_needed`` is the smallest n with 80% power at the observed δ
+and σ.
 
 **Mutual information** (``mutual_information``). This is the plug-in estimate in bits,
 with the Miller–Madow correction, of two discrete sequences. ``permutation_null`` gives
@@ -32,18 +46,24 @@ episode's X beside another episode's Y.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import optimize
+from scipy import stats as sps
 
-Samples = Sequence[Sequence[float]] | Sequence[np.ndarray]
-"""Per seed, the per-episode values of one metric."""
+ALPHA = 0.05
+"""The level of every test: a 95% interval, a verdict at adjusted p < 0.05."""
+
+POWER = 0.8
+"""The power of the minimum detectable effect and of ``seeds_needed``."""
 
 
 @dataclass(frozen=True)
 class Interval:
-    """A point estimate and its 95% bootstrap interval."""
+    """A point estimate and its 95% interval."""
 
     estimate: float
     low: float
@@ -57,87 +77,133 @@ class Interval:
         return f"{self.estimate:+.3f} [{self.low:+.3f}, {self.high:+.3f}]"
 
 
-def _as_matrix(samples: Samples, name: str) -> list[np.ndarray]:
-    seeds = [np.asarray(s, dtype=np.float64) for s in samples]
-    if not seeds:
-        raise ValueError(f"{name}: no seeds to bootstrap")
-    for k, s in enumerate(seeds):
-        if s.ndim != 1 or s.size == 0:
-            raise ValueError(f"{name}: seed {k} has no per-episode values (shape {s.shape})")
-    return seeds
+@dataclass(frozen=True)
+class SeedTest:
+    """A one-sample t test of per-seed values (differences between two variants, seed
+    by seed): the values, their mean with its t interval, and the two-sided p-value."""
+
+    values: tuple[float, ...]
+    interval: Interval | None
+    """None below 2 seeds."""
+    p: float
+    """Two-sided p-value of "the mean is 0"; nan below 2 seeds."""
+
+    @property
+    def seeds(self) -> int:
+        return len(self.values)
+
+    @property
+    def sd(self) -> float:
+        """The standard deviation of the values (n − 1 in the denominator); nan below 2."""
+        return float(np.std(self.values, ddof=1)) if self.seeds > 1 else math.nan
+
+    @property
+    def estimate(self) -> float:
+        return float(np.mean(self.values))
 
 
-def _replicates(
-    a: list[np.ndarray], b: list[np.ndarray] | None, draws: int, rng: np.random.Generator
-) -> np.ndarray:
-    """Replicates of mean(a) (b None) or mean(a) − mean(b), drawn jointly (module docstring)."""
-    slots = len(a)
-    if b is not None and len(b) != slots:
-        raise ValueError(f"paired bootstrap needs as many seeds on both sides: {slots} vs {len(b)}")
-    if b is not None:
-        for k, (x, y) in enumerate(zip(a, b, strict=True)):
-            if x.size != y.size:
-                raise ValueError(
-                    f"seed slot {k}: {x.size} vs {y.size} episodes; paired episodes need the "
-                    "same evaluation on both sides"
-                )
-    values = a if b is None else [x - y for x, y in zip(a, b, strict=True)]
-    # One seed slot at a time: every (replicate, position) that drew slot k redraws k's
-    # episodes, in blocks that keep the index matrix to about 2M entries.
-    chosen = rng.integers(0, slots, size=(draws, slots))
-    total = np.zeros(draws)
-    for k, v in enumerate(values):
-        rows = np.nonzero(chosen == k)[0]
-        block = max(1, 2_000_000 // v.size)
-        for start in range(0, rows.size, block):
-            r = rows[start : start + block]
-            picks = rng.integers(0, v.size, size=(r.size, v.size))
-            np.add.at(total, r, v[picks].mean(axis=1))
-    return total / slots
+def _finite(values: Sequence[float], name: str) -> np.ndarray:
+    x = np.asarray(values, dtype=np.float64).reshape(-1)
+    if x.size == 0:
+        raise ValueError(f"{name}: no values")
+    if not np.all(np.isfinite(x)):
+        raise ValueError(f"{name}: values {x.tolist()} are not all finite numbers")
+    return x
 
 
-def _mean_of_means(seeds: list[np.ndarray]) -> float:
-    return float(np.mean([s.mean() for s in seeds]))
+def t_half_width(values: Sequence[float], confidence: float = 1 - ALPHA) -> float:
+    """Half-width of the t interval of the mean of ``values`` (n − 1 degrees of
+    freedom); nan below 2 values."""
+    x = _finite(values, "t_half_width")
+    if x.size < 2:
+        return math.nan
+    q = float(sps.t.ppf(0.5 + confidence / 2, x.size - 1))
+    return q * float(x.std(ddof=1)) / math.sqrt(x.size)
 
 
-def bootstrap_mean(samples: Samples, rng: np.random.Generator, draws: int = 2000) -> Interval:
-    """Mean over seeds of the mean over episodes, with its two-level bootstrap interval."""
-    a = _as_matrix(samples, "bootstrap_mean")
-    reps = _replicates(a, None, draws, rng)
-    low, high = np.percentile(reps, [2.5, 97.5])
-    return Interval(_mean_of_means(a), float(low), float(high))
+def seed_t_test(values: Sequence[float], confidence: float = 1 - ALPHA) -> SeedTest:
+    """The t interval and two-sided p-value of the mean of per-seed ``values`` (module
+    docstring). Values that do not vary give a zero-width interval, p = 1 at a mean of 0
+    and p = 0 elsewhere."""
+    x = _finite(values, "seed_t_test")
+    if x.size < 2:
+        return SeedTest(tuple(x.tolist()), None, math.nan)
+    mean, half = float(x.mean()), t_half_width(x, confidence)
+    sd = float(x.std(ddof=1))
+    if sd == 0.0:
+        p = 1.0 if mean == 0.0 else 0.0
+    else:
+        t = mean / (sd / math.sqrt(x.size))
+        p = float(2 * sps.t.sf(abs(t), x.size - 1))
+    return SeedTest(tuple(x.tolist()), Interval(mean, mean - half, mean + half), p)
 
 
-def bootstrap_difference(
-    a: Samples, b: Samples, rng: np.random.Generator, draws: int = 2000
-) -> Interval:
-    """mean(a) − mean(b), both means over seeds of means over episodes, with the 95%
-    interval of the paired two-level bootstrap (module docstring).
+def holm(p_values: Sequence[float]) -> np.ndarray:
+    """Holm's step-down adjusted p-values, in the order given: the k-th smallest of m
+    is multiplied by m − k + 1, kept from falling below the one before it, and capped
+    at 1. A nan (a comparison without a test) stays nan and is not counted in m."""
+    p = np.asarray(p_values, dtype=np.float64).reshape(-1)
+    out = np.full(p.shape, np.nan)
+    tested = np.flatnonzero(~np.isnan(p))
+    if tested.size == 0:
+        return out
+    if np.any((p[tested] < 0) | (p[tested] > 1)):
+        raise ValueError(f"holm: p-values {p.tolist()} must lie in [0, 1]")
+    order = tested[np.argsort(p[tested], kind="stable")]
+    m = order.size
+    scaled = p[order] * (m - np.arange(m))
+    out[order] = np.minimum(np.maximum.accumulate(scaled), 1.0)
+    return out
 
-    Seed slots are paired in order (the caller pairs them) and episodes by index; both
-    sides need as many slots.
-    """
-    sa, sb = _as_matrix(a, "bootstrap_difference"), _as_matrix(b, "bootstrap_difference")
-    reps = _replicates(sa, sb, draws, rng)
-    low, high = np.percentile(reps, [2.5, 97.5])
-    return Interval(_mean_of_means(sa) - _mean_of_means(sb), float(low), float(high))
+
+def power(effect: float, sd: float, seeds: int, alpha: float = ALPHA) -> float:
+    """Power of the two-sided t test of per-seed values at level ``alpha`` when their
+    true mean is ``effect`` and their spread ``sd``, over ``seeds`` seeds."""
+    if seeds < 2:
+        return math.nan
+    df = seeds - 1
+    critical = float(sps.t.ppf(1 - alpha / 2, df))
+    if sd == 0.0:
+        return 1.0 if effect != 0.0 else alpha
+    ncp = abs(effect) * math.sqrt(seeds) / sd
+    # The far tail (below −critical) is negligible once ncp is large, where scipy's
+    # noncentral t can read it as nan.
+    far = float(np.nan_to_num(sps.nct.cdf(-critical, df, ncp)))
+    return float(sps.nct.sf(critical, df, ncp)) + far
 
 
-def bootstrap_seed_difference(
-    a: Sequence[float], b: Sequence[float], rng: np.random.Generator, draws: int = 2000
-) -> Interval:
-    """mean(a) − mean(b) of one number per seed (e.g. a learning curve's mean), redrawing
-    seed slots jointly; the interval is the 2.5th–97.5th percentile."""
-    x, y = np.asarray(a, np.float64), np.asarray(b, np.float64)
-    slots = x.size
-    if slots == 0 or y.size == 0:
-        raise ValueError("bootstrap_seed_difference: no seeds")
-    if y.size != slots:
-        raise ValueError(f"paired bootstrap needs as many seeds on both sides: {slots} vs {y.size}")
-    chosen = rng.integers(0, slots, size=(draws, slots))
-    reps = x[chosen].mean(1) - y[chosen].mean(1)
-    low, high = np.percentile(reps, [2.5, 97.5])
-    return Interval(float(x.mean() - y.mean()), float(low), float(high))
+def minimum_detectable_effect(
+    sd: float, seeds: int, alpha: float = ALPHA, target: float = POWER
+) -> float:
+    """The smallest true mean the two-sided t test at ``alpha`` finds with probability
+    ``target`` over ``seeds`` seeds of spread ``sd``; nan below 2 seeds or without sd."""
+    if seeds < 2 or not math.isfinite(sd):
+        return math.nan
+    if sd == 0.0:
+        return 0.0
+
+    def gap(ncp: float) -> float:
+        return power(ncp * sd / math.sqrt(seeds), sd, seeds, alpha) - target
+
+    high = 1.0
+    while gap(high) < 0:  # power rises with the noncentrality: bracket its crossing
+        high *= 2.0
+    ncp = optimize.brentq(gap, 0.0, high, xtol=1e-10)
+    return ncp * sd / math.sqrt(seeds)
+
+
+def seeds_needed(
+    effect: float, sd: float, alpha: float = ALPHA, target: float = POWER, most: int = 50
+) -> int | None:
+    """The fewest seeds (≥ 2) whose two-sided t test at ``alpha`` finds a true mean of
+    ``effect`` with spread ``sd`` with probability ``target``; None where more than
+    ``most`` would be needed (or the effect is 0)."""
+    if not (math.isfinite(effect) and math.isfinite(sd)) or effect == 0.0:
+        return None
+    for n in range(2, most + 1):
+        if power(effect, sd, n, alpha) >= target:
+            return n
+    return None
 
 
 def _codes(values: np.ndarray) -> tuple[np.ndarray, int]:

@@ -185,6 +185,9 @@ class AnalysisSpec:
 
 
 CLAIM_OPERATORS = (">", "<")
+CLAIM_ROLES = ("primary", "secondary", "exploratory")
+"""What a claim's test is for (``ClaimSpec.role``): each role is its own family of
+comparisons in a report, with its own multiplicity correction."""
 
 
 @dataclass(frozen=True)
@@ -200,13 +203,24 @@ class ClaimSpec:
     ``metric`` above (below) variant b's; a baseline is ``baseline-<name>``."""
     metric: str = "reward"
     eval: str = ""
-    """The evaluation compared (its per-episode values, bootstrapped over seeds and
-    episodes); empty: the training curve, each seed's mean over its periodic
-    evaluations (bootstrapped over seeds)."""
+    """The evaluation compared (each seed's mean over its episodes); empty: the training
+    curve (each seed's mean over its periodic evaluations). Either way the comparison is
+    a t test over seeds (``mjnav.experiments.reports.verdicts``)."""
     paper: bool = True
     """False: a comparison the paper does not make (e.g. its claim measured in SPL where
     reward sits at its ceiling), decided the same way and reported apart from the
     paper's claims."""
+    role: str = ""
+    """``primary``: the test of one of the paper's questions, in its primary metric (one
+    metric per question); ``secondary``: another metric or check planned with it;
+    ``exploratory``: a comparison added after the data were seen. Empty: ``primary``
+    for a claim of the paper, ``exploratory`` for one with ``paper = false``."""
+
+    @property
+    def family(self) -> str:
+        """The role, resolved: the family of comparisons whose p-values are adjusted
+        together."""
+        return self.role or ("primary" if self.paper else "exploratory")
 
     def comparisons(self) -> list[tuple[str, str, str]]:
         """(a, operator, b) of every entry of ``compare``."""
@@ -509,10 +523,16 @@ def _validate_analysis_and_claims(scenario: Scenario) -> None:
         raise ConfigError(f"{where}: [analysis] variants {unknown} are not variants {names}")
     evals = {e.name: e for e in scenario.evals}
     seen = set()
+    primary: dict[tuple[str, str, str], ClaimSpec] = {}
     for claim in scenario.claims:
         if claim.name in seen:
             raise ConfigError(f"{where}: claim names repeat: {claim.name!r}")
         seen.add(claim.name)
+        if claim.role not in ("", *CLAIM_ROLES):
+            raise ConfigError(
+                f"{where}: claim {claim.name!r}: role={claim.role!r} is invalid: expected "
+                f"one of {CLAIM_ROLES}"
+            )
         if not claim.compare:
             raise ConfigError(f"{where}: claim {claim.name!r} compares nothing (compare = [])")
         from learners.evaluation.metrics import METRICS
@@ -530,6 +550,17 @@ def _validate_analysis_and_claims(scenario: Scenario) -> None:
             pairs = claim.comparisons()
         except ConfigError as exc:
             raise ConfigError(f"{where}: {exc}") from None
+        if claim.family == "primary":
+            for a_name, _, b_name in pairs:
+                key = (*sorted((a_name, b_name)), claim.eval)
+                other = primary.setdefault(key, claim)
+                if other.metric != claim.metric:
+                    raise ConfigError(
+                        f"{where}: claims {other.name!r} and {claim.name!r} test "
+                        f"{a_name} against {b_name} on {claim.eval or 'the training curve'} "
+                        f"in {other.metric!r} and in {claim.metric!r}: a question has one "
+                        "primary test; give one of them role = 'secondary'"
+                    )
         baselines = {f"baseline-{b}" for b in evals[claim.eval].baselines} if claim.eval else set()
         for a_name, _, b_name in pairs:
             for v in (a_name, b_name):

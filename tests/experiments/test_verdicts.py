@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from learners.evaluation.stats import Interval
+from learners.evaluation.stats import holm, minimum_detectable_effect, seed_t_test
 from mjnav.cli import main
 from mjnav.experiments.reports.verdicts import (
     Comparison,
@@ -14,6 +14,7 @@ from mjnav.experiments.reports.verdicts import (
     claims_section,
     completeness,
     decide,
+    decide_all,
     paired,
 )
 from mjnav.experiments.scenario import load_scenario
@@ -21,18 +22,40 @@ from mjnav.world.config import ConfigError
 from tests.conftest import tiny_toml
 
 
-def test_comparison_status_follows_the_interval_and_the_operator():
-    up = Comparison("a", ">", "b", 3, Interval(0.2, 0.1, 0.3))
-    assert up.status == "supported"
-    assert Comparison("a", "<", "b", 3, Interval(0.2, 0.1, 0.3)).status == "contradicted"
-    assert Comparison("a", ">", "b", 3, Interval(0.1, -0.1, 0.3)).status == "not decided"
-    assert Comparison("a", ">", "b", 0, None).status == "no data"
-    assert Comparison("a", ">", "b", 1, Interval(0.2, 0.2, 0.2)).status == "too few seeds"
-    undecided = Comparison("a", ">", "c", 3, Interval(0.0, -0.1, 0.1))
-    against = Comparison("a", ">", "c", 3, Interval(-0.2, -0.3, -0.1))
+def compared(values, op=">", p_adjusted=float("nan"), family_size=1):
+    return Comparison("a", op, "b", seed_t_test(values), p_adjusted, family_size)
+
+
+def test_a_verdict_word_for_each_branch():
+    up = compared([0.20, 0.21, 0.19, 0.20, 0.22])
+    assert up.status == "supported" and up.test.p < 0.001
+    assert compared([0.20, 0.21, 0.19, 0.20, 0.22], "<").status == "contradicted"
+    # Significant alone, not after Holm's adjustment in a family of 40.
+    weak = compared([0.05, 0.02, 0.03, 0.06, 0.01])
+    assert weak.test.p < 0.05
+    assert weak.status == "supported"
+    assert compared(weak.test.values, p_adjusted=min(1.0, 40 * weak.test.p)).status != "supported"
+    # Three seeds whose difference is real but spread: more seeds would decide it.
+    spread = compared([0.022, 0.001, 0.022])
+    assert spread.test.p > 0.05 and spread.needed == 8  # d = 1.24
+    assert spread.status == "not decidable below 8 seeds"
+    # At a stricter family level the same values need more seeds.
+    assert compared([0.022, 0.001, 0.022], family_size=6).needed > 8
+    # A difference near 0 beside its spread: no seed count up to 50 decides it.
+    flat = compared([0.01, -0.012, 0.004])
+    assert flat.needed is None and flat.status == "not decided"
+    assert compared([0.3]).status == "not decidable below 2 seeds"
+    assert Comparison("a", ">", "b", None).status == "no data"
+    against = compared([0.20, 0.21, 0.19, 0.20, 0.22], "<")
     assert claim_verdict([up, up]) == "supported"
-    assert claim_verdict([up, undecided]) == "not decided"
-    assert claim_verdict([up, undecided, against]) == "contradicted"
+    assert claim_verdict([up, against]) == "mixed"
+    assert claim_verdict([against, flat]) == "contradicted"
+    assert claim_verdict([up, spread, flat]) == "not decidable below 8 seeds"
+    assert claim_verdict([up, flat]) == "not decided"
+    # The MDE is what its seeds detect with 80% power at the family's level.
+    assert spread.detectable == pytest.approx(
+        minimum_detectable_effect(spread.test.sd, 3, 0.05), rel=1e-9
+    )
 
 
 def evaluation(means, episodes=300, seed=0, sd=0.3):
@@ -68,13 +91,19 @@ def test_claims_on_an_evaluation_and_on_curves():
         {"name": "curve", "eval": "", "metric": "reward", "compare": ["mlp > none"]},
     ]  # fmt: skip
     got = [claim_verdict(decide(c, curves, evals)) for c in claims]
-    assert got == ["supported", "not decided", "contradicted"]
+    assert got[0] == "supported" and got[2] == "contradicted"
+    assert got[1].startswith("not decid")  # rgae: +0.5, −0.1, +0.55 over 3 seeds
     # A run still training is compared over the steps both have: none's later, higher
     # evaluations do not count against mlp's shorter curve.
     curves["none"][0].append({"step": 3.0, "reward": 9.0})
-    assert decide(claims[2], curves, evals)[0].difference.estimate == pytest.approx(-0.5)
+    assert decide(claims[2], curves, evals)[0].test.estimate == pytest.approx(-0.5)
     baseline = decide(claims[0], curves, evals)[1]
-    assert baseline.seeds == 3 and baseline.agreeing == 3  # the baseline stands in every slot
+    assert baseline.seeds == 3 and min(baseline.test.values) > 0.9  # beside every seed
+    # The three claims are one family: Holm's adjustment counts every comparison in it.
+    adjusted = [c for _, cs in decide_all(claims, curves, evals) for c in cs]
+    assert [c.family_size for c in adjusted] == [4, 4, 4, 4]
+    raw = [c.test.p for c in adjusted]
+    assert [c.p_adjusted for c in adjusted] == pytest.approx(list(holm(raw)))
     text = "\n".join(
         claims_section({"claims": claims, "seeds_planned": [0, 1, 2, 3]}, curves, evals, complete=3)
     )
@@ -96,8 +125,8 @@ def test_seeds_are_paired_by_number_and_each_interval_stands_alone():
     evals = {"d": evaluation({"mlp": [1.5, -5.0, 1.6], "none": [1.0, 9.0, 1.1]})}
     del evals["d"]["none"][1]
     only = decide({"name": "c", "eval": "d", "compare": ["mlp > none"]}, {}, evals)[0]
-    assert only.seeds == 2 and only.agreeing == 2
-    assert only.difference.estimate == pytest.approx(0.5, abs=0.05)
+    assert only.seeds == 2 and min(only.test.values) > 0.4
+    assert only.test.estimate == pytest.approx(0.5, abs=0.05)
     # A comparison's interval does not depend on the comparisons decided before it.
     evals = {
         "d": evaluation(
@@ -106,7 +135,7 @@ def test_seeds_are_paired_by_number_and_each_interval_stands_alone():
     }
     both = decide({"name": "c", "eval": "d", "compare": ["mlp > none", "rgae > none"]}, {}, evals)
     alone = decide({"name": "c", "eval": "d", "compare": ["rgae > none"]}, {}, evals)
-    assert both[1].difference == alone[0].difference
+    assert both[1].test == alone[0].test
 
 
 def test_comparisons_the_paper_does_not_make_are_reported_apart():
@@ -120,7 +149,7 @@ def test_comparisons_the_paper_does_not_make_are_reported_apart():
     text = "\n".join(
         claims_section({"claims": claims, "seeds_planned": [0, 1, 2]}, {}, evals, complete=3)
     )
-    paper, further = text.split("### Further comparisons (not claims of the paper)")
+    paper, further = text.split("### Exploratory comparisons (not claims of the paper)")
     assert "**paper_claim**" in paper and "**supported**" in paper and "reversed" not in paper
     assert "- **paper_claim**: MLP above none." in paper
     assert "**reversed**" in further and "**contradicted**" in further
@@ -253,6 +282,8 @@ curves = []
         (('metric = "timeout"', 'metric = "joy"'), "metric='joy' is invalid"),
         (("episodes = 3", "episodes = -1"), "episodes=-1 is invalid"),
         (("[analysis]", '[analysis]\nvariants = ["x"]'), r"variants \['x'\]"),
+        (('name = "curve"\n', 'name = "curve"\nrole = "main"\n'), "role='main' is invalid"),
+        (('name = "curve"\n', 'name = "curve"\neval = "d"\n'), "a question has one primary test"),
     ],
 )
 def test_bad_claims_channels_and_analyses_are_named(tmp_path, edit, match):
@@ -397,3 +428,25 @@ def test_the_mutual_information_table_shows_the_episode_null_where_every_seed_ha
     # A seed probed before the episode null existed: the table shows the sample null only.
     mixed = "\n".join(channel_section({}, {"mlp": {0: probe(True), 1: probe(False)}}))
     assert "| 0.2000 (null 0.0100) |" in mixed and "by episode 0." not in mixed
+
+
+def test_each_role_is_a_family_of_its_own(tmp_path):
+    evals = {"d": evaluation({"mlp": [1.5, 1.6, 1.55], "none": [1.0, 1.1, 1.05]})}
+    reward = {"name": "reward", "eval": "d", "metric": "reward", "compare": ["mlp > none"]}
+    claims = [
+        reward,
+        {**reward, "name": "timeout", "compare": ["none < mlp"], "role": "secondary"},
+        {**reward, "name": "spl", "compare": ["mlp > none", "none < mlp"], "paper": False},
+    ]
+    sizes = {c["name"]: [x.family_size for x in cs] for c, cs in decide_all(claims, {}, evals)}
+    assert sizes == {"reward": [1], "timeout": [1], "spl": [2, 2]}
+    text = "\n".join(claims_section({"claims": claims, "seeds": [0, 1, 2]}, {}, evals, 3))
+    primary, rest = text.split("### Secondary comparisons")
+    secondary, exploratory = rest.split("### Exploratory comparisons")
+    assert "**reward**" in primary and "**timeout**" in secondary and "**spl**" in exploratory
+    # A secondary claim may repeat a primary comparison in another metric.
+    path = tmp_path / "two.toml"
+    path.write_text(
+        TWO.replace('name = "curve"\n', 'name = "curve"\neval = "d"\nrole = "secondary"\n')
+    )
+    assert [c.family for c in load_scenario(path).claims] == ["primary", "secondary"]

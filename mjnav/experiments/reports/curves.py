@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from learners.evaluation.stats import t_half_width
 from mjnav.experiments.reports.tables import Evals, across_seeds
 from mjnav.experiments.reports.verdicts import RunFileError, read_run_json
 
@@ -93,7 +94,7 @@ def curve_stats(
     )
     mean = table.mean(axis=0)
     if len(table) > 1:
-        ci = 1.96 * table.std(axis=0, ddof=1) / math.sqrt(len(table))
+        ci = np.array([t_half_width(column) for column in table.T])
     else:  # one seed: the interval of its evaluation episodes, as metrics.csv records it
         rows = next(iter(per_seed.values()))
         ci = np.array(

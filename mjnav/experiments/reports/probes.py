@@ -2,8 +2,10 @@
 
 **The channel's worth.** Every evaluation with ``channel = "zero"`` or ``"shuffle"`` is
 set beside the intact evaluation of the same setting (same backend, env and episodes).
-The drop, intact − intervened, is bootstrapped over seeds and episodes, paired by maze
-(``learners.evaluation.stats.bootstrap_difference``) on the episodes both played.
+The drop, intact − intervened, is one difference of episode means per seed on the
+episodes both played, tested over seeds (``learners.evaluation.stats.seed_t_test``).
+The drops of a report are one family of secondary checks, their p-values adjusted
+together by Holm's method (``learners.evaluation.stats.holm``).
 
 **What the symbols carry.** This comes from each seed's ``analysis/probes.json``
 (``learners.evaluation.probes``). It gives the mutual information between a sender's
@@ -30,12 +32,13 @@ from typing import Any
 
 import numpy as np
 
-from learners.evaluation.stats import bootstrap_difference
+from learners.evaluation.stats import seed_t_test
 from mjnav.experiments.reports.curves import pyplot
 from mjnav.experiments.reports.tables import first_meta
 from mjnav.experiments.reports.verdicts import (
-    DRAWS,
-    comparison_rng,
+    Comparison,
+    adjust,
+    common_episodes,
     episode_values,
     paired,
     read_run_json,
@@ -69,19 +72,13 @@ def _setting(meta: dict[str, Any]) -> tuple:
     return meta.get("backend"), same_env, meta.get("seed"), meta.get("greedy")
 
 
-def common_episodes(a: list[np.ndarray], b: list[np.ndarray]) -> tuple[list, list]:
-    """Each seed's pair (``paired``: the same seed on both sides) cut to the episodes both
-    sides played (the first ones)."""
-    n = [min(x.size, y.size) for x, y in zip(a, b, strict=True)]
-    return [x[:k] for x, k in zip(a, n, strict=True)], [y[:k] for y, k in zip(b, n, strict=True)]
-
-
 CHANNEL_TEXT = (
     "Received messages replaced at test time: `zero` (all-zero bits), `shuffle` (at every "
     "step, the messages received in another episode, never the episode's own; "
     "learners.evaluation.batch.ChannelIntervention). Each cell: the intervened mean, and "
-    "the drop (intact − intervened) with its 95% bootstrap interval over seeds and "
-    "episodes, paired by maze."
+    "the drop (intact − intervened: one difference of episode means per seed, on the same "
+    "mazes) with its 95% t interval over seeds and its two-sided p-value adjusted by "
+    "Holm's method over every drop of the table (secondary checks, not the paper's)."
 )
 """The caption of the table of intervened evaluations ("Is the channel used?")."""
 
@@ -139,9 +136,10 @@ def _channel(per_variant: dict) -> str:
 
 
 def _drop_rows(evals: dict) -> list[str]:
-    """One row per variant of each intervened evaluation that has an intact reference."""
+    """One row per variant of each intervened evaluation that has an intact reference,
+    every drop of the table adjusted together (module docstring)."""
     intact = {n: pv for n, pv in evals.items() if _channel(pv) == "intact"}
-    rows = []
+    found = []
     for name, per_variant in evals.items():
         if _channel(per_variant) == "intact":
             continue
@@ -152,26 +150,42 @@ def _drop_rows(evals: dict) -> list[str]:
         for variant, per_seed in per_variant.items():
             reference = evals[base].get(variant)
             if reference:
-                rows.append(
-                    _drop_row(variant, reference, per_seed, name, base, _channel(per_variant))
-                )
+                found.append((variant, reference, per_seed, name, base, _channel(per_variant)))
+    drops = [_drops(reference, per_seed, variant) for variant, reference, per_seed, *_ in found]
+    flat = adjust([c for row in drops for c, _ in row if c is not None])
+    adjusted = iter(flat)
+    rows = []
+    for (variant, _, _, name, base, how), row in zip(found, drops, strict=True):
+        cells, seeds = [], 0
+        for c, mean in row:
+            if c is None:
+                cells.append("–")
+                continue
+            c = next(adjusted)
+            seeds = max(seeds, c.seeds)
+            interval = str(c.test.interval) if c.test and c.test.interval else "–"
+            p = "–" if math.isnan(c.p_adjusted) else f"{c.p_adjusted:.3f}"
+            cells.append(f"{mean:.3f} (drop {interval}, p {p})")
+        rows.append(
+            f"| {variant} | {how} (`{name}` vs `{base}`) | {seeds} | " + " | ".join(cells) + " |"
+        )
     return rows
 
 
-def _drop_row(variant: str, reference: dict, per_seed: dict, name: str, base: str, how: str) -> str:
-    """The intervened means and drops of one variant, against its intact evaluation."""
-    cells, seeds = [], 0
+def _drops(reference: dict, per_seed: dict, variant: str) -> list[tuple[Comparison | None, float]]:
+    """Per drop metric: the test of intact − intervened over seeds and the intervened
+    mean (None and nan where a side has no values)."""
+    out: list[tuple[Comparison | None, float]] = []
     for m in DROP_METRICS:
         a, b = paired(variant, episode_values(reference, m), variant, episode_values(per_seed, m))
         if not a:
-            cells.append("–")
+            out.append((None, math.nan))
             continue
         a, b = common_episodes(a, b)
-        seeds = max(seeds, len(a))
         mean_b = float(np.mean([x.mean() for x in b]))
-        drop = bootstrap_difference(a, b, comparison_rng(variant, base, name, m), DRAWS)
-        cells.append(f"{mean_b:.3f} (drop {drop})")
-    return f"| {variant} | {how} (`{name}` vs `{base}`) | {seeds} | " + " | ".join(cells) + " |"
+        test = seed_t_test([x.mean() - y.mean() for x, y in zip(a, b, strict=True)])
+        out.append((Comparison(variant, ">", variant, test), mean_b))
+    return out
 
 
 def _mean(of: list[dict[str, Any]], key: str, sub: str | None = None) -> float:

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from learners.evaluation.stats import t_half_width
 from mjnav.experiments.budgets import cap_note, run_stops
 from mjnav.experiments.reports.curves import (
     Curves,
@@ -237,8 +238,11 @@ def _final_table(curves: dict) -> list[str]:
         cells = []
         for m in ("reward", "timeout", "team_success", "spl"):
             vals = np.array([r.get(m, math.nan) for r in last])
-            ci = 1.96 * vals.std(ddof=1) / math.sqrt(len(vals)) if len(vals) > 1 else math.nan
-            cells.append(fmt(float(vals.mean()), float(ci)))
+            vals = vals[~np.isnan(vals)]
+            if vals.size == 0:
+                cells.append("–")
+                continue
+            cells.append(fmt(float(vals.mean()), t_half_width(vals)))
         steps = int(np.mean([r["step"] for r in last]))
         wall = np.mean([r.get("wall_seconds", math.nan) for r in last])
         lines.append(

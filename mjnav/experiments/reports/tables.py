@@ -1,7 +1,9 @@
 """What every table of a report shares: a metric across seeds, a cell, an evaluation's settings.
 
-Across seeds, a table cell is the mean of the per-seed means ± 1.96·s/√n; with one seed
-it is that seed's mean ± its per-episode 95% interval.
+Across seeds, a table cell is the mean of the per-seed means ± the half-width of its 95%
+t interval, t(0.975, n − 1)·s/√n (``learners.evaluation.stats.t_half_width``: the seeds
+are the units, and with 3 of them t is 4.30, not 1.96); with one seed it is that seed's
+mean ± its per-episode 95% interval.
 """
 
 from __future__ import annotations
@@ -11,6 +13,8 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+
+from learners.evaluation.stats import t_half_width
 
 #: eval name → variant → seed → the JSON of ``learners.evaluation.evaluate.write_json``
 Evals = dict[str, dict[str, dict[int, dict[str, Any]]]]
@@ -25,7 +29,7 @@ def across_seeds(per_seed: Sequence[dict[str, Any]], metric: str) -> tuple[float
     if len(means) == 1:
         ci = values[0].get("ci95")
         return float(means[0]), math.nan if ci is None else float(ci), 1
-    return float(means.mean()), float(1.96 * means.std(ddof=1) / math.sqrt(len(means))), len(means)
+    return float(means.mean()), t_half_width(means), len(means)
 
 
 def fmt(mean: float, ci: float) -> str:

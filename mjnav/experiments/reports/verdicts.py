@@ -1,72 +1,71 @@
 """The report's verdict on each of the paper's claims, and which seeds are complete.
 
 A claim (``[[claim]]`` of a scenario, ``mjnav.experiments.scenario.ClaimSpec``) is a list
-of comparisons ``a > b`` or ``a < b`` of one metric. A claim with ``paper = false`` (a
-comparison the paper does not make) is decided the same way and printed in its own
-table, "Further comparisons (not claims of the paper)".
+of comparisons ``a > b`` or ``a < b`` of one metric. Its role says what its test is for:
+``primary`` (the paper's question, in its primary metric), ``secondary`` (another
+metric or check planned with it) or ``exploratory`` (added after the data were seen).
 
-**On an evaluation.** The difference of means over seeds and episodes is bootstrapped
-over both, paired by seed and episode (maze)
-(``learners.evaluation.stats.bootstrap_difference``): seed s of one variant is set beside
-seed s of the other (they trained on the same mazes), on the seeds both have.
+**Each comparison is a test over seeds** (``learners.evaluation.stats.seed_t_test``).
+Seed s of one variant is set beside seed s of the other, on the seeds both have. On an
+evaluation, each seed gives one difference of episode means on the same mazes (the
+episodes both played); on the training curve, one difference of the seeds' mean over
+their periodic evaluations (over the evaluation steps every seed of both sides has). A
+baseline is one fixed policy played once: each seed is set beside it. The interval is
+Student's t over the per-seed differences (n − 1 degrees of freedom), the p-value is
+two-sided.
 
-**On the training curve.** Each seed's figure is the mean of its periodic evaluations
-(the area under its curve, divided by its length), over the evaluation steps that every
-seed of both variants has; the difference is bootstrapped over seeds only. With three
-seeds the interval is about the range of the three seeds' differences: a comparison is
-decided when all three agree.
+**Each role is a family** whose p-values are adjusted together by Holm's method
+(``learners.evaluation.stats.holm``): within a report, the paper's primary comparisons
+are one family, the secondary ones another, the exploratory ones a third.
 
 A comparison is:
-- *too few seeds* below ``MIN_SEEDS`` seeds on either side;
-- *supported* when its 95% interval lies wholly on the claimed side of 0;
-- *contradicted* when it lies wholly on the other side;
-- *not decided* otherwise.
+- *supported* when its adjusted p is below 0.05 and its difference on the claimed side;
+- *contradicted* when its adjusted p is below 0.05 and its difference on the other side;
+- *not decidable below N seeds* when it is neither, and N > n seeds would give the t
+  test 80% power at the observed difference and spread, at its family's Bonferroni
+  level 0.05 / m (the level of Holm's first step, the strictest it can meet);
+- *not decided* when it is neither and no seed count up to ``MAX_SEEDS`` would decide
+  it at the observed difference (or the seeds it has already should).
 
 The claim is:
+- **mixed** when one comparison is supported and another contradicted;
+- **contradicted** when a comparison is contradicted and none supported;
 - **supported** when every comparison is;
-- **contradicted** when any comparison is;
+- **not decidable below N seeds** otherwise, N the most seeds any undecided comparison
+  needs, when that is known;
 - **not decided** otherwise.
 
-A verdict drawn before every planned seed is complete says so ("provisional").
-
-Each comparison draws its ``DRAWS`` resamples from a generator of its own, seeded by
-``CLAIM_SEED`` and what it compares (``comparison_rng``): its interval depends on its data
-alone, not on the comparisons before it.
+Each row gives the per-seed differences, the interval, the adjusted p-value and the
+minimum detectable effect at 80% power (``stats.minimum_detectable_effect``) for its
+seeds at its family's Bonferroni level. A verdict drawn before every planned seed is
+complete says so ("provisional").
 """
 
 from __future__ import annotations
 
 import json
 import math
-import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
 
-from learners.evaluation.stats import Interval, bootstrap_difference, bootstrap_seed_difference
-from mjnav.experiments.scenario import ClaimSpec, beside
+from learners.evaluation.stats import (
+    ALPHA,
+    SeedTest,
+    holm,
+    minimum_detectable_effect,
+    seed_t_test,
+    seeds_needed,
+)
+from mjnav.experiments.scenario import CLAIM_ROLES, ClaimSpec, beside
 
 T = TypeVar("T")
 
-MIN_SEEDS = 2
-"""Seeds a comparison needs before its interval can decide it: one training run says
-nothing about the spread between runs, which is most of the uncertainty."""
-
-CLAIM_SEED = 20_240_613
-"""Seed of the bootstrap's generators: a report reads the same intervals every time."""
-
-DRAWS = 10_000
-"""Bootstrap resamples of a comparison. With 10,000, the ends of a 95% interval vary
-with a standard deviation of 0.0001-0.0002 over 8 generators (measured on the 8M
-figures' held-out claims); with 2,000 they varied by about ±0.0005."""
-
-
-def comparison_rng(*key: str) -> np.random.Generator:
-    """The generator of one comparison, seeded by ``CLAIM_SEED`` and ``key`` (its variants,
-    metric and source): the same interval whatever else the report decides."""
-    return np.random.default_rng([CLAIM_SEED, zlib.crc32("\x1f".join(key).encode())])
+MAX_SEEDS = 50
+"""The most seeds a power analysis looks for: a comparison that needs more at its
+observed difference is *not decided* rather than *not decidable below N seeds*."""
 
 
 @dataclass(frozen=True)
@@ -74,34 +73,65 @@ class Comparison:
     a: str
     op: str
     b: str
-    seeds: int
-    difference: Interval | None
-    """a − b with its interval; None when a side has no data."""
-    agreeing: int = 0
-    """Seed slots whose own difference has the claimed sign (with three seeds, the seed
-    level of the bootstrap has few distinct draws: this shows how the seeds split)."""
+    test: SeedTest | None
+    """The t test of the per-seed a − b; None when a side has no data."""
+    p_adjusted: float = math.nan
+    """Holm's adjusted p-value within the family (nan: not adjusted or no test)."""
+    family_size: int = 1
+    """Comparisons tested in the family (m of Holm's adjustment)."""
+
+    @property
+    def seeds(self) -> int:
+        return 0 if self.test is None else self.test.seeds
+
+    @property
+    def level(self) -> float:
+        """The Bonferroni level of the family, at which power is computed."""
+        return ALPHA / max(1, self.family_size)
+
+    @property
+    def detectable(self) -> float:
+        """The minimum detectable effect at 80% power for these seeds (nan below 2)."""
+        if self.test is None:
+            return math.nan
+        return minimum_detectable_effect(self.test.sd, self.seeds, self.level)
+
+    @property
+    def needed(self) -> int | None:
+        """Seeds that give 80% power at the observed difference and spread (None: none
+        up to ``MAX_SEEDS``, or no test)."""
+        if self.test is None or self.seeds < 2:
+            return None
+        return seeds_needed(abs(self.test.estimate), self.test.sd, self.level, most=MAX_SEEDS)
 
     @property
     def status(self) -> str:
-        d = self.difference
-        if d is None:
+        t = self.test
+        if t is None:
             return "no data"
-        if self.seeds < MIN_SEEDS:
-            return "too few seeds"
-        claimed_up = self.op == ">"
-        if (d.low > 0 and claimed_up) or (d.high < 0 and not claimed_up):
-            return "supported"
-        if (d.high < 0 and claimed_up) or (d.low > 0 and not claimed_up):
-            return "contradicted"
+        if t.seeds < 2:
+            return "not decidable below 2 seeds"
+        p = t.p if math.isnan(self.p_adjusted) else self.p_adjusted
+        if p < ALPHA:
+            return "supported" if (t.estimate > 0) == (self.op == ">") else "contradicted"
+        needed = self.needed
+        if needed is not None and needed > t.seeds:
+            return f"not decidable below {needed} seeds"
         return "not decided"
 
 
 def claim_verdict(comparisons: list[Comparison]) -> str:
+    """The claim's verdict from its comparisons' statuses (module docstring)."""
     statuses = [c.status for c in comparisons]
+    if "supported" in statuses and "contradicted" in statuses:
+        return "mixed"
     if "contradicted" in statuses:
         return "contradicted"
     if statuses and all(s == "supported" for s in statuses):
         return "supported"
+    below = [int(s.split()[3]) for s in statuses if s.startswith("not decidable below")]
+    if below:
+        return f"not decidable below {max(below)} seeds"
     return "not decided"
 
 
@@ -157,13 +187,11 @@ def common_steps(*runs: dict[int, list[dict[str, float]]]) -> set[float]:
 
 
 def decide(claim: dict[str, Any], curves: dict, evals: dict) -> list[Comparison]:
-    """Every comparison of one claim (a ``ClaimSpec`` as a dict, from scenario.json)."""
+    """Every comparison of one claim (a ``ClaimSpec`` as a dict, from scenario.json),
+    each with its own t test; not adjusted for the others (``decide_all``)."""
     metric, source = claim.get("metric", "reward"), claim.get("eval", "")
     out = []
-    for a, op, b in ClaimSpec(**claim).comparisons():
-        difference = None
-        sign = 1.0 if op == ">" else -1.0
-        rng = comparison_rng(a, op, b, metric, source or "curve")
+    for a, op, b in _spec(claim).comparisons():
         if source:
             per_variant = evals.get(source, {})
             ea, eb = paired(
@@ -172,24 +200,80 @@ def decide(claim: dict[str, Any], curves: dict, evals: dict) -> list[Comparison]
                 b,
                 episode_values(per_variant.get(b, {}), metric),
             )
-            seeds = len(ea)
-            if seeds:
-                difference = bootstrap_difference(ea, eb, rng, DRAWS)
-            agreeing = sum(sign * (x.mean() - y.mean()) > 0 for x, y in zip(ea, eb, strict=True))
+            differences = [
+                x.mean() - y.mean() for x, y in zip(*common_episodes(ea, eb), strict=True)
+            ]
         else:
             ca, cb = curves.get(a, {}), curves.get(b, {})
             steps = common_steps(ca, cb)
             xa, xb = paired(a, curve_means(ca, metric, steps), b, curve_means(cb, metric, steps))
-            seeds = len(xa)
-            if seeds:
-                difference = bootstrap_seed_difference(xa, xb, rng, DRAWS)
-            agreeing = sum(sign * (x - y) > 0 for x, y in zip(xa, xb, strict=True))
-        out.append(Comparison(a, op, b, seeds, difference, int(agreeing)))
+            differences = [x - y for x, y in zip(xa, xb, strict=True)]
+        test = seed_t_test(differences) if differences else None
+        out.append(Comparison(a, op, b, test))
     return out
 
 
+def _spec(claim: dict[str, Any]) -> ClaimSpec:
+    known = ClaimSpec.__dataclass_fields__
+    return ClaimSpec(**{k: v for k, v in claim.items() if k in known})
+
+
+def adjust(comparisons: list[Comparison]) -> list[Comparison]:
+    """The comparisons of one family with Holm's adjusted p-values and the family's size."""
+    p = [c.test.p if c.test is not None and c.test.seeds > 1 else math.nan for c in comparisons]
+    adjusted = holm(p)
+    m = int(np.sum(~np.isnan(np.asarray(p, dtype=float))))
+    return [
+        replace(c, p_adjusted=float(q), family_size=max(1, m))
+        for c, q in zip(comparisons, adjusted, strict=True)
+    ]
+
+
+def decide_all(
+    claims: list[dict[str, Any]], curves: dict, evals: dict
+) -> list[tuple[dict[str, Any], list[Comparison]]]:
+    """Every claim with its comparisons, each family (role) adjusted by Holm's method."""
+    decided = [(c, decide(c, curves, evals)) for c in claims]
+    out = [(c, list(cs)) for c, cs in decided]
+    for family in CLAIM_ROLES:
+        members = [
+            (i, k)
+            for i, (claim, comparisons) in enumerate(decided)
+            if _spec(claim).family == family
+            for k in range(len(comparisons))
+        ]
+        adjusted = adjust([decided[i][1][k] for i, k in members])
+        for (i, k), c in zip(members, adjusted, strict=True):
+            out[i][1][k] = c
+    return out
+
+
+FAMILY_HEADINGS: dict[str, tuple[list[str], str]] = {
+    "primary": ([], "The claims, in the paper's words:"),
+    "secondary": (
+        [
+            "### Secondary comparisons",
+            "",
+            "Other metrics and checks planned with the claims; a family of their own.",
+            "",
+        ],
+        "What each compares:",
+    ),
+    "exploratory": (
+        [
+            "### Exploratory comparisons (not claims of the paper)",
+            "",
+            "Added after the data were seen; a family of their own. The paper makes none of them.",
+            "",
+        ],
+        "What each compares:",
+    ),
+}
+
+
 def claims_section(meta: dict[str, Any], curves: dict, evals: dict, complete: int) -> list[str]:
-    """The "Claims" section: one table row per comparison and a verdict per claim.
+    """The "Claims" section: one table row per comparison and a verdict per claim, a
+    table per family (role).
 
     ``complete``: seeds complete for every variant (a verdict on fewer than planned is
     provisional).
@@ -201,12 +285,18 @@ def claims_section(meta: dict[str, Any], curves: dict, evals: dict, complete: in
     lines = [
         "## Claims",
         "",
-        "Each comparison is a difference of means (a − b) with its 95% bootstrap "
-        "interval: over seeds and episodes, paired by seed and maze, on an "
-        "evaluation; over seeds, on a training curve (each seed's mean over its periodic "
-        "evaluations). A claim is supported when every interval lies on its side of 0, "
-        "contradicted when one lies on the other side, and not decided otherwise; a "
-        f"comparison needs {MIN_SEEDS} seeds a side (mjnav.experiments.reports.verdicts).",
+        "Each comparison is tested over seeds: one difference a − b per seed (seed s beside "
+        "seed s; on an evaluation, the difference of episode means on the same mazes; on a "
+        "training curve, of each seed's mean over its periodic evaluations), their mean "
+        "with its 95% t interval (n − 1 degrees of freedom) and the two-sided p-value "
+        "adjusted by Holm's method within the family (the paper's claims; secondary; "
+        "exploratory). A comparison is supported or contradicted at adjusted p < 0.05 on "
+        "the claimed or the other side; otherwise the seeds it would need for 80% power "
+        "at its observed difference say whether more seeds can decide it. MDE: the "
+        "smallest difference its seeds detect with 80% power at the family's level "
+        "0.05 / m. A claim is supported when every comparison is, contradicted when one "
+        "is and none supported, mixed when both occur "
+        "(mjnav.experiments.reports.verdicts).",
         "",
     ]
     if complete < planned:
@@ -215,49 +305,60 @@ def claims_section(meta: dict[str, Any], curves: dict, evals: dict, complete: in
             "every variant.",
             "",
         ]
-    groups = (
-        (True, [], "The claims, in the paper's words:"),
-        (False, ["### Further comparisons (not claims of the paper)", "",
-                 "Decided the same way; the paper makes none of them.", ""],
-         "What each compares:"),
-    )  # fmt: skip
-    for of_paper, heading, words in groups:
-        group = [c for c in claims if c.get("paper", True) == of_paper]
+    decided = decide_all(claims, curves, evals)
+    for family in CLAIM_ROLES:
+        group = [(c, cs) for c, cs in decided if _spec(c).family == family]
         if not group:
             continue
-        lines += heading + _claims_table(group, curves, evals)
-        texts = [f"- **{c['name']}**: {c['text']}" for c in group if c.get("text")]
+        heading, words = FAMILY_HEADINGS[family]
+        lines += heading + _claims_table(group)
+        texts = [f"- **{c['name']}**: {c['text']}" for c, _ in group if c.get("text")]
         if texts:
             lines += [words, "", *texts, ""]
     return lines
 
 
-def _claims_table(claims: list[dict[str, Any]], curves: dict, evals: dict) -> list[str]:
+def _p(value: float) -> str:
+    if math.isnan(value):
+        return "–"
+    return "< 0.001" if value < 0.001 else f"{value:.3f}"
+
+
+def _claims_table(group: list[tuple[dict[str, Any], list[Comparison]]]) -> list[str]:
     lines = [
-        "| claim | on | comparison | seeds | a − b [95% CI] | seeds agreeing | comparison "
-        "| verdict |",
-        "|---|---|---|---|---|---|---|---|",
+        "| claim | on | comparison | seeds | per seed (a − b) | a − b [95% CI] | p (Holm) "
+        "| MDE (80%) | comparison | verdict |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for claim in claims:
-        comparisons = decide(claim, curves, evals)
+    for claim, comparisons in group:
         verdict = claim_verdict(comparisons)
         on = f"{claim.get('metric', 'reward')}, " + (
             f"eval `{claim['eval']}`" if claim.get("eval") else "training curve"
         )
         for k, c in enumerate(comparisons):
+            t = c.test
             cells = [
                 f"**{claim['name']}**" if k == 0 else "",
                 on if k == 0 else "",
                 f"{c.a} {c.op} {c.b}",
                 str(c.seeds),
-                str(c.difference) if c.difference else "–",
-                f"{c.agreeing} of {c.seeds}",
+                " / ".join(f"{v:+.3f}" for v in t.values) if t else "–",
+                str(t.interval) if t and t.interval else "–",
+                _p(c.p_adjusted),
+                "–" if math.isnan(c.detectable) else f"{c.detectable:.3f}",
                 c.status,
                 f"**{verdict}**" if k == 0 else "",
             ]
             lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
     return lines
+
+
+def common_episodes(a: list[np.ndarray], b: list[np.ndarray]) -> tuple[list, list]:
+    """Each seed's pair (``paired``: the same seed on both sides) cut to the episodes both
+    sides played (the first ones: every evaluation of a setting starts at the same maze)."""
+    n = [min(x.size, y.size) for x, y in zip(a, b, strict=True)]
+    return [x[:k] for x, k in zip(a, n, strict=True)], [y[:k] for y, k in zip(b, n, strict=True)]
 
 
 def seed_status(directory: Path, total_steps: int | None) -> str:

@@ -1,81 +1,102 @@
-"""The bootstrap and mutual-information estimates behind the paper's verdicts."""
+"""The seed-level tests and mutual-information estimates behind the paper's verdicts."""
 
 import numpy as np
 import pytest
 
 from learners.evaluation.stats import (
     block_permutation_null,
-    bootstrap_difference,
-    bootstrap_mean,
-    bootstrap_seed_difference,
     entropy,
+    holm,
+    minimum_detectable_effect,
     mutual_information,
     permutation_null,
+    power,
+    seed_t_test,
+    seeds_needed,
+    t_half_width,
 )
 
 
-def seeds(rng, means, episodes=400, sd=0.5):
-    return [rng.normal(m, sd, episodes) for m in means]
+def simulated_differences(rng, seeds, trials, effect=0.0, between=0.03, episodes=1000, sd=0.3):
+    """Per trial, per seed: a difference of two variants' episode means when the variants
+    differ by ``effect`` and training seeds spread by ``between`` (3× the episode
+    standard error of 0.3 / √1000 ≈ 0.0095 at the defaults)."""
+    seed_effect = effect + rng.normal(0.0, between, size=(trials, seeds))
+    noise = rng.normal(0.0, sd * np.sqrt(2.0 / episodes), size=(trials, seeds))
+    return seed_effect + noise
 
 
-def test_bootstrap_difference_finds_a_real_difference_and_not_a_false_one():
-    rng = np.random.default_rng(0)
-    a, b = seeds(rng, [1.0, 1.05, 0.95]), seeds(rng, [0.7, 0.75, 0.65])
-    d = bootstrap_difference(a, b, np.random.default_rng(1))
-    assert d.low > 0.15 and d.high < 0.45 and d.excludes_zero
-    assert d.estimate == pytest.approx(
-        np.mean([x.mean() for x in a]) - np.mean([x.mean() for x in b])
+@pytest.mark.parametrize("seeds", [3, 5])
+def test_the_seed_interval_covers_a_true_null_with_between_seed_variance(seeds):
+    rng = np.random.default_rng(seeds)
+    trials = simulated_differences(rng, seeds, 1000)
+    covered = [
+        seed_t_test(row).interval.low <= 0.0 <= seed_t_test(row).interval.high for row in trials
+    ]
+    assert np.mean(covered) >= 0.93
+    # The p-value agrees with the interval: a 95% interval excludes 0 exactly when p < 0.05.
+    for row in trials[:200]:
+        test = seed_t_test(row)
+        assert test.interval.excludes_zero == (test.p < 0.05)
+
+
+def test_the_seed_interval_is_students_t_over_the_per_seed_values():
+    test = seed_t_test([0.022, 0.001, 0.022])
+    # mean 0.015, s = 0.012124, t(0.975, 2) = 4.3027: half-width 0.030118
+    assert test.estimate == pytest.approx(0.015)
+    assert test.interval.low == pytest.approx(0.015 - 0.030118, abs=1e-5)
+    assert test.interval.high == pytest.approx(0.015 + 0.030118, abs=1e-5)
+    # t = 0.015 / (0.012124 / √3) = 2.1429; on 2 degrees of freedom the two-sided p is
+    # 1 − t / √(2 + t²) = 0.1654.
+    assert test.p == pytest.approx(0.1654, abs=1e-4)
+    assert t_half_width([0.022, 0.001, 0.022]) == pytest.approx(0.030118, abs=1e-5)
+    one = seed_t_test([0.3])
+    assert one.interval is None and np.isnan(one.p) and np.isnan(t_half_width([0.3]))
+    flat = seed_t_test([0.1, 0.1])
+    assert flat.p == 0.0 and flat.interval.low == flat.interval.high == pytest.approx(0.1)
+    assert seed_t_test([0.0, 0.0]).p == 1.0
+    with pytest.raises(ValueError, match="no values"):
+        seed_t_test([])
+    with pytest.raises(ValueError, match="not all finite"):
+        seed_t_test([0.1, float("nan")])
+
+
+def test_holm_against_a_hand_worked_case():
+    # sorted 0.005, 0.01, 0.03, 0.04 times 4, 3, 2, 1: 0.02, 0.03, 0.06, 0.04 → the
+    # running maximum 0.02, 0.03, 0.06, 0.06, back in the order given.
+    adjusted = holm([0.01, 0.04, 0.03, 0.005])
+    assert adjusted == pytest.approx([0.03, 0.06, 0.06, 0.02])
+    assert holm([0.5, 0.6]) == pytest.approx([1.0, 1.0])  # capped at 1
+    # A comparison without a test is left out of m.
+    with_gap = holm([0.01, float("nan"), 0.04])
+    assert with_gap[0] == pytest.approx(0.02) and np.isnan(with_gap[1])
+    assert with_gap[2] == pytest.approx(0.04)
+    with pytest.raises(ValueError, match=r"\[0, 1\]"):
+        holm([1.5])
+
+
+def test_power_the_detectable_effect_and_the_seeds_needed_agree():
+    # The MDE is the effect with 80% power; with many seeds it approaches the normal
+    # approximation (z(0.975) + z(0.8)) · σ / √n, and with few it is larger (t's tails).
+    mde = minimum_detectable_effect(1.0, 10)
+    assert power(mde, 1.0, 10) == pytest.approx(0.8, abs=1e-6)
+    normal = (1.959964 + 0.841621) / np.sqrt(10)
+    assert mde > normal
+    assert minimum_detectable_effect(1.0, 400) == pytest.approx(
+        (1.959964 + 0.841621) / 20, rel=0.01
     )
-    same = bootstrap_difference(a, seeds(rng, [1.0, 1.05, 0.95]), np.random.default_rng(2))
-    assert same.low < 0 < same.high and not same.excludes_zero
-
-
-def test_pairing_by_episode_removes_the_mazes_shared_variation():
-    rng = np.random.default_rng(3)
-    maze = rng.normal(0, 1.0, 500)  # the same hard and easy mazes for both variants
-    a = [maze + 0.1 + rng.normal(0, 0.1, 500) for _ in range(3)]
-    b = [maze + rng.normal(0, 0.1, 500) for _ in range(3)]
-    paired = bootstrap_difference(a, b, np.random.default_rng(4))
-    unpaired = bootstrap_difference(
-        a, [x[rng.permutation(500)] for x in b], np.random.default_rng(4)
-    )
-    assert paired.excludes_zero and paired.low > 0.05
-    assert (paired.high - paired.low) < 0.5 * (unpaired.high - unpaired.low)
-
-
-def test_the_seed_level_is_resampled():
-    rng = np.random.default_rng(5)
-    # Seeds disagree strongly: the interval must be wide even with many episodes.
-    a, b = (
-        seeds(rng, [1.5, 0.5, 1.0], episodes=2000, sd=0.1),
-        seeds(rng, [1.0, 1.0, 1.0], 2000, 0.1),
-    )
-    d = bootstrap_difference(a, b, np.random.default_rng(6))
-    assert d.low < 0 < d.high
-    m = bootstrap_mean(a, np.random.default_rng(7))
-    assert m.low < 0.8 and m.high > 1.2 and m.estimate == pytest.approx(1.0, abs=0.01)
-
-
-def test_bootstrap_errors_name_the_problem():
-    rng = np.random.default_rng(0)
-    with pytest.raises(ValueError, match="no seeds"):
-        bootstrap_mean([], rng)
-    with pytest.raises(ValueError, match="seed 1 has no per-episode values"):
-        bootstrap_mean([[1.0], []], rng)
-    with pytest.raises(ValueError, match="10 vs 12 episodes"):
-        bootstrap_difference([np.ones(10)], [np.ones(12)], rng)
-    # Unpaired seed counts are the caller's to pair, not truncated here.
-    with pytest.raises(ValueError, match="as many seeds on both sides: 2 vs 3"):
-        bootstrap_difference([np.ones(5)] * 2, [np.ones(5)] * 3, rng)
-    with pytest.raises(ValueError, match="as many seeds on both sides: 3 vs 2"):
-        bootstrap_seed_difference([1.0, 2.0, 3.0], [1.0, 2.0], rng)
-
-
-def test_seed_difference():
-    d = bootstrap_seed_difference([2.0, 2.1, 1.9], [1.0, 1.1, 0.9], np.random.default_rng(0))
-    assert d.estimate == pytest.approx(1.0) and d.low > 0.8 and d.high < 1.2
-    mixed = bootstrap_seed_difference([2.0, 0.0, 1.0], [1.0, 1.0, 1.0], np.random.default_rng(0))
-    assert mixed.low < 0 < mixed.high
+    assert power(0.0, 1.0, 10) == pytest.approx(0.05, abs=1e-9)  # the level under the null
+    # The seeds needed at that effect are the 10 that define it, fewer at a larger effect,
+    # more at a stricter level.
+    assert seeds_needed(mde + 1e-6, 1.0) == 10
+    assert seeds_needed(2 * mde, 1.0) < 10 < seeds_needed(mde + 1e-6, 1.0, alpha=0.01)
+    assert seeds_needed(0.0, 1.0) is None and seeds_needed(0.01, 1.0, most=50) is None
+    assert np.isnan(minimum_detectable_effect(1.0, 1))
+    # Simulated: at the MDE of 5 seeds the test rejects about 80% of the time.
+    rng = np.random.default_rng(11)
+    effect = minimum_detectable_effect(0.05, 5)
+    rejected = [seed_t_test(row).p < 0.05 for row in rng.normal(effect, 0.05, size=(2000, 5))]
+    assert np.mean(rejected) == pytest.approx(0.8, abs=0.03)
 
 
 def test_mutual_information_of_known_distributions():
