@@ -292,7 +292,8 @@ def claims_section(meta: dict[str, Any], curves: dict, evals: dict, complete: in
         "adjusted by Holm's method within the family (the paper's claims; secondary; "
         "exploratory). A comparison is supported or contradicted at adjusted p < 0.05 on "
         "the claimed or the other side; otherwise the seeds it would need for 80% power "
-        "at its observed difference say whether more seeds can decide it. MDE: the "
+        "at its observed difference and spread (at the family's level 0.05 / m) say whether "
+        "more seeds can decide it. MDE: the "
         "smallest difference its seeds detect with 80% power at the family's level "
         "0.05 / m. A claim is supported when every comparison is, contradicted when one "
         "is and none supported, mixed when both occur "
@@ -324,11 +325,18 @@ def _p(value: float) -> str:
     return "< 0.001" if value < 0.001 else f"{value:.3f}"
 
 
+def _needed(c: Comparison) -> str:
+    """The seeds for 80% power at the observed difference: N, "> MAX_SEEDS", or –."""
+    if c.test is None or c.seeds < 2:
+        return "–"
+    return str(c.needed) if c.needed is not None else f"> {MAX_SEEDS}"
+
+
 def _claims_table(group: list[tuple[dict[str, Any], list[Comparison]]]) -> list[str]:
     lines = [
         "| claim | on | comparison | seeds | per seed (a − b) | a − b [95% CI] | p (Holm) "
-        "| MDE (80%) | comparison | verdict |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| MDE (80%) | seeds for 80% power | comparison | verdict |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for claim, comparisons in group:
         verdict = claim_verdict(comparisons)
@@ -346,6 +354,7 @@ def _claims_table(group: list[tuple[dict[str, Any], list[Comparison]]]) -> list[
                 str(t.interval) if t and t.interval else "–",
                 _p(c.p_adjusted),
                 "–" if math.isnan(c.detectable) else f"{c.detectable:.3f}",
+                _needed(c),
                 c.status,
                 f"**{verdict}**" if k == 0 else "",
             ]
