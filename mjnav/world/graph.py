@@ -24,6 +24,13 @@ adjacent        |x_i - x_j| ≤ z  and  |y_i - y_j| ≤ z
 Equalities and inequalities use a tolerance, so the rules work for any object
 coordinates (the paper's footnote 3), not only for grid ones.
 
+Relation sets (``RELATION_SETS``) name the subsets of Fig. 4: ``local8`` (the eight
+local directional relations), ``remote4`` (the four remote ones, between every two
+tiles), ``all14`` (all of Table I) and ``remote4_star``: the remote relations measured
+from the agent only, the edges of ``remote4`` with an end at the agent's own node (the
+view's centre, node view² // 2), a star around it. In a 7×7 view ``remote4`` has 4,116
+edges and ``remote4_star`` 168 (``edge_counts``).
+
 Message-passing convention: ``N_i^r = {j : A[r, i, j]}`` is the set node i aggregates
 from under relation r; in PyTorch Geometric's edge-list form that is an edge j → i,
 so ``edge_index = [[j, ...], [i, ...]]`` (source row first) with ``edge_type = r``.
@@ -31,7 +38,9 @@ so ``edge_index = [[j, ...], [i, ...]]`` (source row first) with ``edge_type = r
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from functools import cache
 
 import numpy as np
@@ -55,16 +64,23 @@ RELATIONS: tuple[str, ...] = (
     "adjacent",
 )
 
-#: Named relation subsets used by the paper's experiments (Fig. 4).
+#: Named relation subsets used by the paper's experiments (Fig. 4): the relations of
+#: each, in the order of the adjacency's first axis.
 RELATION_SETS: dict[str, tuple[str, ...]] = {
     "local8": RELATIONS[:8],
     "remote4": RELATIONS[8:12],
     "all14": RELATIONS,
+    "remote4_star": RELATIONS[8:12],
 }
+
+#: Relation sets whose edges all have an end at the agent's own node (a star around it):
+#: their relations' edges between two other nodes are left out.
+STAR_SETS: frozenset[str] = frozenset({"remote4_star"})
 
 
 def resolve_relations(relations: str | Sequence[str]) -> tuple[str, ...]:
-    """A relation set by name (``local8``, ``remote4``, ``all14``) or a list of names."""
+    """The relation names of a set (``local8``, ``remote4``, ``all14``, ``remote4_star``)
+    or of a list of names."""
     if isinstance(relations, str):
         if relations not in RELATION_SETS:
             raise ValueError(
@@ -80,11 +96,17 @@ def resolve_relations(relations: str | Sequence[str]) -> tuple[str, ...]:
     return names
 
 
+def is_star(relations: str | Sequence[str]) -> bool:
+    """Whether ``relations`` names a star set (``STAR_SETS``): edges only at the agent's node."""
+    return isinstance(relations, str) and relations in STAR_SETS
+
+
 def relation_tensor(
     coords: np.ndarray,
     z: float,
     relations: str | Sequence[str] = RELATIONS,
     atol: float | None = None,
+    centre: int | None = None,
 ) -> np.ndarray:
     """Adjacency of every relation: bool (R, N, N), ``A[r, i, j]`` = r(v_i, v_j), i ≠ j.
 
@@ -93,8 +115,15 @@ def relation_tensor(
         z: tile side, in the units of ``coords``.
         relations: names in the order of the output's first axis, or a set name.
         atol: tolerance of equalities and strict inequalities; default ``1e-6 * z``.
+        centre: keep only the edges with an end at this node (a star around it); a star
+            set (``remote4_star``) needs it, the agent's node.
     """
     names = resolve_relations(relations)
+    if is_star(relations) and centre is None:
+        raise ValueError(
+            f"relation set {relations!r} is a star around the agent's node: pass its index "
+            "as centre"
+        )
     coords = np.asarray(coords, dtype=np.float64)
     if coords.ndim != 2 or coords.shape[1] != 2:
         raise ValueError(f"coords must have shape (N, 2), got {coords.shape}")
@@ -126,6 +155,12 @@ def relation_tensor(
     adjacency = np.stack([rules[name]() for name in names])
     n = coords.shape[0]
     adjacency[:, np.arange(n), np.arange(n)] = False
+    if centre is not None:
+        if not 0 <= centre < n:
+            raise ValueError(f"centre={centre} is not a node: expected 0..{n - 1}")
+        star = np.zeros((n, n), dtype=bool)
+        star[centre, :] = star[:, centre] = True
+        adjacency &= star
     return adjacency
 
 
@@ -138,16 +173,62 @@ def view_coords(view: int) -> np.ndarray:
     return np.stack([cols, view - 1 - rows], axis=1).astype(np.float64)
 
 
+def agent_node(view: int) -> int:
+    """Index of the agent's own node, the view's centre tile (view² // 2)."""
+    return view * view // 2
+
+
 @cache
-def _view_adjacency(view: int, names: tuple[str, ...]) -> np.ndarray:
-    adjacency = relation_tensor(view_coords(view), 1.0, names)
+def _view_adjacency(view: int, names: tuple[str, ...], centre: int | None) -> np.ndarray:
+    adjacency = relation_tensor(view_coords(view), 1.0, names, centre=centre)
     adjacency.setflags(write=False)
     return adjacency
 
 
 def view_adjacency(view: int, relations: str | Sequence[str] = RELATIONS) -> np.ndarray:
-    """bool (R, view², view²): the relation tensor of a view's tiles (the same for every view)."""
-    return _view_adjacency(view, resolve_relations(relations))
+    """bool (R, view², view²): the relation tensor of a view's tiles (the same for every
+    view); a star set keeps the edges at the agent's node (``agent_node``)."""
+    centre = agent_node(view) if is_star(relations) else None
+    return _view_adjacency(view, resolve_relations(relations), centre)
+
+
+@dataclass(frozen=True)
+class EdgeCounts:
+    """The size of a view's graph under one relation set (``edge_counts``)."""
+
+    relations: tuple[str, ...]
+    per_relation: tuple[int, ...]
+    """Edges |E_r| of each relation, in the order of ``relations``."""
+    agent_edges: int
+    """Edges with an end at the agent's node: the MLP abstractor keeps them without
+    scoring them (``learners.networks.abstractors``)."""
+
+    @property
+    def total(self) -> int:
+        """Edges a view, all relations."""
+        return sum(self.per_relation)
+
+    @property
+    def scored_edges(self) -> int:
+        """Edges between two other nodes: those the MLP abstractor keeps or drops."""
+        return self.total - self.agent_edges
+
+    @property
+    def loss_scale(self) -> float:
+        """Σ_r √|E_r|: the abstraction loss Σ_r ‖A_r‖_F of the graph with every edge kept."""
+        return sum(math.sqrt(e) for e in self.per_relation)
+
+
+def edge_counts(view: int, relations: str | Sequence[str]) -> EdgeCounts:
+    """Edge counts of a (view × view) view's graph under ``relations`` (a set name or names)."""
+    adjacency = view_adjacency(view, relations)
+    centre = agent_node(view)
+    at_agent = adjacency[:, centre, :].sum() + adjacency[:, :, centre].sum()
+    return EdgeCounts(
+        resolve_relations(relations),
+        tuple(int(e) for e in adjacency.sum((1, 2))),
+        int(at_agent),  # no self-loops: no edge has the agent at both ends
+    )
 
 
 def node_features(tiles: np.ndarray) -> np.ndarray:
