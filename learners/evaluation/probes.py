@@ -168,6 +168,8 @@ class AbstractionProbe:
 
     def __init__(self, policies: Sequence[nn.Module], config: NavConfig, relations: Any):
         self.relations = resolve_relations(relations)
+        # the set's name where it has one: a star set's relations alone do not say its graph
+        self.relation_set = relations if isinstance(relations, str) else list(self.relations)
         r, n = len(self.relations), config.view**2
         self.kept_edges = np.zeros(r)
         self.total_edges = np.zeros(r)
@@ -248,6 +250,7 @@ class AbstractionProbe:
         return {
             "observations": views,
             "relations": list(self.relations),
+            "relation_set": self.relation_set,
             "edges_kept_fraction": dict(
                 zip(self.relations, (self.kept_edges / self.total_edges).tolist(), strict=True)
             ),

@@ -265,7 +265,8 @@ def abstraction_section(probes: dict, run_dir: Path) -> list[str]:
         example = runs[0].get("example")
         if example:
             png = run_dir / "plots" / f"abstraction_{variant}.png"
-            plot_kept_graph(example, relations, png, f"{variant}: one view's kept graph")
+            graph = runs[0].get("relation_set", relations)
+            plot_kept_graph(example, graph, png, f"{variant}: one view's kept graph")
             lines += [
                 f"![{variant}: one view's kept graph](plots/{png.name})",
                 "",
@@ -288,10 +289,13 @@ TILE_COLOURS = ("#f2f2f2", "#555555", "#2ca02c", "#1f77b4", "#d62728")
 """floor, wall, goal, agent, self (``mjnav.world.tiles.Tile`` order)."""
 
 
-def plot_kept_graph(example: dict[str, Any], relations: list[str], path: Path, title: str) -> None:
+def plot_kept_graph(
+    example: dict[str, Any], relations: str | list[str], path: Path, title: str
+) -> None:
     """One view: its tiles (removed nodes crossed out) beside a map of the fraction of
     each node's edges the abstractor kept (an edge counted at both its ends, out of the
-    edges the view's full graph gives that node under the run's relations)."""
+    edges the view's full graph gives that node under the run's relation set or
+    relations)."""
     plt = pyplot()
     from matplotlib.colors import ListedColormap
 

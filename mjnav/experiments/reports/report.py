@@ -6,7 +6,8 @@ training curves and ``<variant>/seed_<s>/eval/<name>.json`` evaluations) and wri
 (``verdicts``), the training curves (``curves``), a table per evaluation and
 ``bars_<eval>.png``, average reward and timeout per variant for one evaluation (Fig. 3:
 density 0.25; Fig. 4: per relation set), the channel and abstraction sections
-(``probes``), the sim-to-grid transfer, the realism sweep (``sweep``) and the videos.
+(``probes``), the relation sets' sizes where the variants differ in them
+(``relations``), the sim-to-grid transfer, the realism sweep (``sweep``) and the videos.
 A table cell is a mean over seeds with its 95% interval (``tables.across_seeds``).
 """
 
@@ -34,6 +35,7 @@ from mjnav.experiments.reports.curves import (
     read_curves,
 )
 from mjnav.experiments.reports.probes import abstraction_section, channel_section, read_probes
+from mjnav.experiments.reports.relations import relations_section
 from mjnav.experiments.reports.sweep import is_sweep, sweep_section
 from mjnav.experiments.reports.tables import Evals, across_seeds, first_meta, fmt
 from mjnav.experiments.reports.verdicts import (
@@ -149,6 +151,7 @@ def write_report(run_dir: str | Path, spec: ReportSpec) -> Path:
         *claims_section(meta, curves, evals, complete),
         *_curves_part(run_dir, curves, evals, spec.curves),
         *_evaluations_part(run_dir, evals, title, spec.bars),
+        *relations_section(run_dir, meta),
         *channel_section(evals, probes),
         *abstraction_section(probes, run_dir),
         *transfer_table(evals),

@@ -253,6 +253,7 @@ def test_abstraction_probe_counts_what_a_forced_abstractor_drops():
         evaluate_batch(models, CONFIG, 4, seed=3, greedy=True, recorder=probe)
     summary = probe.summary()
     assert summary["edges_kept_overall"] == 1.0 and summary["nodes_removed_mean"] == 0.0
+    assert summary["relation_set"] == spec.policy.relations  # the set's name, for the report
     assert set(summary["edges_kept_fraction"].values()) == {1.0}
     assert {v for v in summary["edges_kept_by_class"].values() if v is not None} == {1.0}
     # The hooks are gone after the block: nothing more is counted.
