@@ -35,6 +35,7 @@ def test_the_star_scenario_trains_the_star_and_reuses_fig4s_policies():
         "star_beats_remote4_curve",
     }
     assert not any(c.paper for c in ours.values())
+    assert {c.family for c in ours.values()} == {"secondary"}  # planned, apart from Fig. 4's
     assert {c.eval for c in ours.values()} == {"density_0.15", ""}
 
 
