@@ -12,5 +12,9 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
     "rgcn": ("rgcn", "dense R-GCN against PyG's RGCNConv"),
     "baselines": ("baselines", "1,000-episode calibration of the baseline policies"),
     "train": ("train", "agent-steps/s of the whole training loop beside env-only and forward-only"),
+    "profile": (
+        "profile",
+        "one worker's rollout and backward by batch size, and its operator profile",
+    ),
     "signal": ("signal", "whether the message learner learns a one-step signalling game"),
 }

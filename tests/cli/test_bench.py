@@ -83,3 +83,15 @@ def test_a_benchmark_whose_optional_package_is_missing_names_the_extra_in_one_li
     err = capsys.readouterr().err
     assert "mjnav bench rgcn needs the package 'torch_geometric'" in err
     assert 'pip install -e ".[test]"' in err and "Traceback" not in err
+
+
+def test_profile_benchmark_times_each_batch_size_and_lists_operators(capsys):
+    args = ["bench", "profile", "--only", "quickstart", "--copies", "2,4", "--rollouts", "1"]
+    assert main([*args, "--rows", "5"]) == 0
+    out = capsys.readouterr().out
+    assert "quickstart policy (9×9): rollout and backward" in out
+    assert "    2 copies:" in out and "    4 copies:" in out and "Self CPU" in out
+    with pytest.raises(SystemExit) as info:
+        main(["bench", "profile", "--copies", "32,x"])
+    assert info.value.code == 2
+    assert "'32,x' is invalid: expected positive integers" in capsys.readouterr().err
