@@ -17,12 +17,19 @@ messages with the channel's own statistics, carrying nothing about this episode,
 never the copy's own. A ``recorder`` sees
 every decision step (``StepRecord``); ``learners.evaluation.probes`` builds the channel's
 mutual information and the abstraction statistics on it.
+
+Two test-time controls on the MLP abstractor's mask measure what it is worth (``mask``,
+``learners.networks.random_masks.MASK_MODES``): ``all`` keeps every node and edge of the
+view graph, ``random`` replaces each view's sampled mask by a random one of the same
+size (drawn from ``mask_generator``). ``keep_rates`` (``KeepRates``) measures what the
+masks kept.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Sequence
+from contextlib import nullcontext
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,6 +39,7 @@ from torch import nn
 from learners.evaluation.metrics import METRICS, Estimate, batch_episode_metrics, estimate
 from learners.evaluation.stats import derangement
 from learners.networks.policy import PolicyOutput, set_greedy
+from learners.networks.random_masks import KeepRates, set_mask_mode
 from learners.networks.team import TeamCarry, choose_moves, sent_bits
 from mjnav.envs.batch import BatchGridWorld, BatchObs
 from mjnav.world.config import NavConfig
@@ -223,12 +231,17 @@ def evaluate_batch(
     channel: str = "intact",
     rng: np.random.Generator | None = None,
     recorder: Callable[[StepRecord], None] | None = None,
+    mask: str = "sampled",
+    mask_generator: torch.Generator | None = None,
+    keep_rates: KeepRates | None = None,
 ) -> dict[str, Estimate]:
     """Estimates of every metric in ``METRICS`` over ``episodes`` seeded grid episodes.
 
     ``channel`` (``CHANNEL_INTERVENTIONS``) and ``rng``: the intervention on received
     messages (``ChannelIntervention``); a shuffle draws from ``rng`` (a fresh
     ``numpy.random.default_rng(seed)`` when None). ``recorder`` as in ``play_chunk``.
+    ``mask`` (``MASK_MODES``) and ``mask_generator``: the abstractor's mask (module
+    docstring); ``keep_rates`` counts what the masks keep.
     """
     if episodes < 1:
         raise ValueError(f"episodes must be at least 1, got {episodes}")
@@ -236,10 +249,17 @@ def evaluate_batch(
     if channel == "shuffle" and rng is None:
         rng = np.random.default_rng(seed)
     intervention = ChannelIntervention(channel, rng)
+    set_mask_mode(policies, mask, mask_generator)
     for p in policies:
         p.eval()
     rows: list[dict[str, float]] = []
-    for start in range(0, episodes, chunk):
-        seeds = range(seed + start, seed + min(start + chunk, episodes))
-        rows += play_chunk(policies, config, list(seeds), greedy, generator, intervention, recorder)
+    try:
+        with keep_rates.watching(policies) if keep_rates is not None else nullcontext():
+            for start in range(0, episodes, chunk):
+                seeds = list(range(seed + start, seed + min(start + chunk, episodes)))
+                rows += play_chunk(
+                    policies, config, seeds, greedy, generator, intervention, recorder
+                )
+    finally:
+        set_mask_mode(policies, "sampled")
     return {m: estimate(r[m] for r in rows) for m in METRICS}

@@ -25,6 +25,8 @@ Abstractors (``make_abstractor``):
   kept, but a node whose scored edges are all dropped is removed with all its edges,
   from message passing and from the readout. Loss: Σ_r ‖A'_r‖_F (the paper's Sec. IV-A),
   averaged over the batch.
+- ``random``: random masks at fixed edge and node keep rates, no scorer and no loss
+  (``learners.networks.random_masks.RandomAbstractor``, a control for ``mlp``).
 - ``rgae``: a relational graph autoencoder: a 2-layer R-GCN encodes H to small latents
   Z; a decoder scores every relation's adjacency bilinearly, ``z_iᵀ D_r z_j``, and
   predicts each node's tile class from z_i. The adjacency target is the relational graph
@@ -32,14 +34,20 @@ Abstractors (``make_abstractor``):
   mean BCE of that adjacency plus cross entropy of the classes. The policy reads Z on
   the unchanged graph.
 
-Randomness: only ``mlp`` samples, from the ``generator`` its forward takes (torch's
-seeded global RNG when None). Its keep decisions are part of the policy's randomness,
+Randomness: ``mlp`` and ``random`` sample, from the ``generator`` their forward takes
+(torch's seeded global RNG when None). Its keep decisions are part of the policy's randomness,
 like the sampled moves: they are sampled in training and, by default, in eval mode too,
 so an evaluation with sampled moves measures the policy that was trained. Greedy
 evaluation (``learners.networks.policy.set_greedy``, with the most likely moves) keeps the edges
 whose keep score is positive, without noise. Thresholding under sampled moves costs the
 paper pipeline's policy SPL (results/learning_probes.md, probe 56): it sees graphs at
 evaluation that it never saw in training.
+
+Two variants and an evaluation control test what the MLP's mask does
+(``learners.networks.policy.GraphEncoder``): ``abstractor = "random"``; ``abstract_first``,
+the MLP scoring the input features so that removed nodes never reach the encoder; and
+the evaluation-time masks of ``learners.networks.random_masks.MASK_MODES`` (the full graph,
+or a random mask of the MLP's size, view by view).
 """
 
 from __future__ import annotations
@@ -564,7 +572,9 @@ ABSTRACTORS = ("none", "mlp", "rgae")
 def make_abstractor(
     name: str, channels: int, num_relations: int, num_classes: int = 5, **options: float
 ) -> NoAbstractor | MLPAbstractor | RGAEAbstractor:
-    """The abstractor called ``name`` (one of ``ABSTRACTORS``); ``options`` go to its class."""
+    """The abstractor called ``name`` (one of ``ABSTRACTORS``); ``options`` go to its class.
+    (``random`` is ``learners.networks.random_masks.RandomAbstractor``, built on this
+    module's graph types.)"""
     if name == "none":
         if options:
             raise ValueError(f"abstractor 'none' takes no options, got {sorted(options)}")

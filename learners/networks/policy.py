@@ -46,12 +46,19 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from learners.networks.abstractors import ABSTRACTORS, make_abstractor
+from learners.networks.abstractors import ABSTRACTORS, AbstractedGraph, make_abstractor
 from learners.networks.gumbel import bit_table, gumbel_softmax_st, straight_through, symbols_to_bits
 from learners.networks.normalization import RunningNorm
 from learners.networks.observations import N_MOVES, ObservationBatch
+from learners.networks.random_masks import (
+    MLP_EDGE_KEEP,
+    MLP_NODE_KEEP,
+    MaskControl,
+    RandomAbstractor,
+    check_rates,
+)
 from learners.networks.rgcn import RGCN
-from mjnav.world.config import MAX_COMM_BITS, check
+from mjnav.world.config import MAX_COMM_BITS, ConfigError, check
 from mjnav.world.graph import resolve_relations, view_adjacency
 from mjnav.world.tiles import N_TILE_CLASSES
 
@@ -87,7 +94,20 @@ class PolicyConfig:
     num_bases: int = 4
     """Basis matrices per R-GCN layer."""
     abstractor: str = "mlp"
-    """Graph abstractor: ``none``, ``mlp`` or ``rgae``."""
+    """Graph abstractor: ``none``, ``mlp``, ``rgae`` or ``random``
+    (``learners.networks.abstractors``)."""
+    abstract_first: bool = False
+    """Abstract, then encode (``mlp`` only): the MLP scores the edges from the input
+    features (one per-node layer, no message passing), and the R-GCN encoder runs on the
+    kept graph only, removed nodes' features zeroed and their edges gone, so nothing of
+    a removed node reaches the readout. False: the paper's order, the encoder on the
+    full graph, the mask after it."""
+    random_keep: float = MLP_EDGE_KEEP
+    """``abstractor = "random"``: expected fraction of a view's edges kept
+    (``learners.networks.random_masks.RandomAbstractor``); the default is the 8M MLP
+    policies' measured rate."""
+    random_node_keep: float = MLP_NODE_KEEP
+    """``abstractor = "random"``: probability that a node other than the agent's is kept."""
     core: str = "none"
     """Recurrent core: ``none`` (feed-forward, the paper's) or ``gru`` (see the module
     docstring for why it is not the default)."""
@@ -139,7 +159,7 @@ class PolicyConfig:
 
     def __post_init__(self) -> None:
         for name, choices in (
-            ("abstractor", ABSTRACTORS),
+            ("abstractor", (*ABSTRACTORS, "random")),
             ("core", CORES),
             ("encoder", ENCODERS),
             ("readout", READOUTS),
@@ -159,6 +179,28 @@ class PolicyConfig:
         )
         check(self.view >= 1 and self.view % 2 == 1, "view", self.view, "an odd positive integer")
         resolve_relations(self.relations)
+        self._check_abstraction_controls()
+
+    def _check_abstraction_controls(self) -> None:
+        check(
+            not self.abstract_first or (self.abstractor == "mlp" and self.encoder == "rgcn"),
+            "abstract_first",
+            self.abstract_first,
+            f"false unless abstractor='mlp' with encoder='rgcn' (got abstractor={self.abstractor!r})",
+        )
+        if self.abstractor == "random":
+            try:
+                check_rates(self.random_keep, self.random_node_keep)
+            except ValueError as exc:
+                raise ConfigError(str(exc)) from None
+            return
+        for name, default in (("random_keep", MLP_EDGE_KEEP), ("random_node_keep", MLP_NODE_KEEP)):
+            check(
+                getattr(self, name) == default,
+                name,
+                getattr(self, name),
+                f"the default {default} unless abstractor='random' (only it reads it)",
+            )
 
     @property
     def has_channel(self) -> bool:
@@ -171,7 +213,16 @@ class PolicyConfig:
 
 
 class GraphEncoder(nn.Module):
-    """Node features → readout (batch, out_channels) and the abstraction loss."""
+    """Node features → readout (batch, out_channels) and the abstraction loss.
+
+    The paper's order (the default): the R-GCN encoder on the full view graph, the
+    abstractor on its node states, the post layers on the kept graph. With
+    ``abstract_first`` the abstractor scores a per-node embedding of the input features
+    and the encoder runs on the kept graph (``PolicyConfig.abstract_first``). Between the
+    abstractor and what reads its graph sits ``mask`` (``learners.networks.random_masks.
+    MaskControl``): the abstractor's graph as it is unless an evaluation asks for another
+    mask (``set_mask_mode``).
+    """
 
     def __init__(self, config: PolicyConfig):
         super().__init__()
@@ -189,9 +240,24 @@ class GraphEncoder(nn.Module):
             norm=config.norm,
         )
         options = {"latent": max(1, config.hidden // 2)} if config.abstractor == "rgae" else {}
-        self.abstractor = make_abstractor(
-            config.abstractor, config.hidden, r, N_TILE_CLASSES, **options
+        self.abstract_first = config.abstract_first
+        # abstract-first: the scorer reads each node's own features, embedded to the
+        # encoder's width; no message passing, so no removed node's features reach a kept one
+        self.embed = (
+            nn.Sequential(nn.Linear(features, config.hidden), nn.ReLU())
+            if config.abstract_first
+            else None
         )
+        self.abstractor: nn.Module
+        if config.abstractor == "random":
+            self.abstractor = RandomAbstractor(
+                config.hidden, r, config.random_keep, config.random_node_keep
+            )
+        else:
+            self.abstractor = make_abstractor(
+                config.abstractor, config.hidden, r, N_TILE_CLASSES, **options
+            )
+        self.mask = MaskControl(config.abstractor == "mlp", resolve_relations(config.relations))
         d = self.abstractor.out_channels
         self.post = None
         if config.post_layers > 0:
@@ -213,18 +279,36 @@ class GraphEncoder(nn.Module):
         self, features: Tensor, generator: torch.Generator | None = None
     ) -> tuple[Tensor, Tensor]:
         """(batch, N, F) features → readout (batch, out_channels) and the abstraction loss."""
+        if self.embed is not None:
+            scored = self.abstractor(self.embed(features), self.adjacency, features, generator)
+            graph = self.mask(scored, self.adjacency)
+            return self.encode_kept(features, graph), graph.loss
         h = self.encoder(features, self.adjacency)
-        graph = self.abstractor(h, self.adjacency, features, generator)
+        graph = self.mask(self.abstractor(h, self.adjacency, features, generator), self.adjacency)
         kept = graph.edges if graph.edges is not None else graph.adjacency
         z = graph.nodes if self.post is None else self.post(graph.nodes, kept)
-        mask = graph.node_mask.unsqueeze(-1)
+        return self.read(z, features, graph.node_mask), graph.loss
+
+    def encode_kept(self, features: Tensor, graph: AbstractedGraph) -> Tensor:
+        """Abstract-first: the encoder and the post layers on ``graph``'s kept graph, the
+        removed nodes' features zeroed (with no edge left, a removed node neither sends
+        nor receives messages), then the readout."""
+        kept = graph.edges if graph.edges is not None else graph.adjacency
+        mask = graph.node_mask
+        z = self.encoder(features * mask.unsqueeze(-1), kept)
+        z = z if self.post is None else self.post(z, kept)
+        return self.read(z, features, mask)
+
+    def read(self, z: Tensor, features: Tensor, node_mask: Tensor) -> Tensor:
+        """The readout of node states z (batch, N, d), removed nodes zeroed."""
+        mask = node_mask.unsqueeze(-1)
         if self.tiles:
             z = torch.cat([z, features[..., : self.tiles]], dim=-1)
         z = z * mask  # removed nodes carry nothing to the readout
         if self.readout == "flat":
-            return z.flatten(1), graph.loss
+            return z.flatten(1)
         pooled = z.sum(1) / mask.sum(1).clamp_min(1.0)
-        return torch.cat([z[:, z.shape[1] // 2], pooled], dim=-1), graph.loss
+        return torch.cat([z[:, z.shape[1] // 2], pooled], dim=-1)
 
 
 class FlatEncoder(nn.Module):

@@ -18,6 +18,7 @@ from tqdm import tqdm
 
 import mjnav
 from learners.evaluation.baselines import BASELINES
+from learners.networks.random_masks import MASK_MODES
 from learners.training.weight_files import WEIGHT_FILES, is_run
 from mjnav.cli.env_options import (
     add_backend_argument,
@@ -60,6 +61,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="most likely moves, messages and abstractions, not sampled",
     )
+    parser.add_argument(
+        "--mask",
+        choices=MASK_MODES,
+        default="sampled",
+        help="a trained MLP abstractor's mask: its own (sampled, the default), every node "
+        "and edge kept (all), or random of the sampled one's size, view by view (random); "
+        "grid only",
+    )
     parser.add_argument("--json", metavar="PATH", help="write the metrics as JSON")
 
 
@@ -97,6 +106,10 @@ def build_env(args: argparse.Namespace, run_dir: Path | None = None) -> Any:
 def run(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         raise UserError(f"--episodes must be at least 1, got {args.episodes}")
+    if args.mask != "sampled" and (args.policy or args.backend != "grid"):
+        raise UserError(
+            f"--mask {args.mask} needs a trained run (--run) evaluated on --backend grid"
+        )
     check_trained_spaces(args)
     if not args.run:
         return report(args, args.policy, *evaluate_baseline(args))
@@ -106,15 +119,17 @@ def run(args: argparse.Namespace) -> int:
     print(f"{args.run} holds {len(runs)} trained runs; evaluating each")
     table: dict[str, Any] = {}
     for run_dir in runs:
-        results, cfg, elapsed = evaluate_run(args, run_dir)
+        results, cfg, elapsed, kept = evaluate_run(args, run_dir)
         row = "  ".join(f"{m} {results[m]}" for m in TABLE if m in results)
         print(f"  {run_dir}  {row}  ({elapsed:.1f} s)")
-        table[str(run_dir)] = (results, cfg, elapsed)
+        table[str(run_dir)] = (results, cfg, elapsed, kept)
     if args.json:
         from learners.evaluation.evaluate import to_json, write_text_atomic
 
         data = {
-            "runs": {name: to_json(r, meta(args, name, c, e)) for name, (r, c, e) in table.items()}
+            "runs": {
+                name: to_json(r, meta(args, name, c, e, k)) for name, (r, c, e, k) in table.items()
+            }
         }
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         write_text_atomic(Path(args.json), json.dumps(data, indent=2) + "\n")
@@ -122,8 +137,13 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def evaluate_run(args: argparse.Namespace, run_dir: Path) -> tuple[dict[str, Any], Any, float]:
-    """(estimates, env config, seconds) of the trained run ``run_dir``."""
+def evaluate_run(
+    args: argparse.Namespace, run_dir: Path
+) -> tuple[dict[str, Any], Any, float, dict[str, Any] | None]:
+    """(estimates, env config, seconds, what the abstractor's masks kept) of the trained
+    run ``run_dir`` (``learners.networks.random_masks.KeepRates``; None without a graph
+    encoder or off the batched grid)."""
+    from learners.networks.random_masks import KeepRates
     from mjnav.experiments.runner import evaluate_trained
     from mjnav.experiments.scenario import EvalSpec
     from mjnav.experiments.training import load_trained
@@ -138,16 +158,29 @@ def evaluate_run(args: argparse.Namespace, run_dir: Path) -> tuple[dict[str, Any
         seed=args.seed,
         greedy=args.greedy,
         physics=physics_overrides(args),
+        mask=args.mask,
     )
+    if args.mask != "sampled" and trained.policy.abstractor != "mlp":
+        raise UserError(
+            f"--mask {args.mask} needs a policy with an MLP abstractor; {str(run_dir)!r} has "
+            f"abstractor={trained.policy.abstractor!r}"
+        )
     start = time.perf_counter()
+    rates = KeepRates()
     results = evaluate_trained(
-        run_dir, config, args.episodes, spec, trained.a3c.seed, progress=progress_bar(args)
+        run_dir,
+        config,
+        args.episodes,
+        spec,
+        trained.a3c.seed,
+        progress=progress_bar(args),
+        keep_rates=rates,
     )
-    return results, config, time.perf_counter() - start
+    return results, config, time.perf_counter() - start, rates.summary()
 
 
-def evaluate_baseline(args: argparse.Namespace) -> tuple[dict[str, Any], Any, float]:
-    """(estimates, env config, seconds) of the baseline ``args.policy``."""
+def evaluate_baseline(args: argparse.Namespace) -> tuple[dict[str, Any], Any, float, None]:
+    """(estimates, env config, seconds, None) of the baseline ``args.policy``."""
     from learners.evaluation.evaluate import evaluate
     from learners.evaluation.transfer import TransferObserver
     from mjnav.experiments.training import make_agent
@@ -165,7 +198,7 @@ def evaluate_baseline(args: argparse.Namespace) -> tuple[dict[str, Any], Any, fl
             progress=progress_bar(args),
             observer=observer,
         )
-        return results, env.config, time.perf_counter() - start
+        return results, env.config, time.perf_counter() - start, None
     finally:
         env.close()
 
@@ -174,7 +207,9 @@ def progress_bar(args: argparse.Namespace) -> Any:
     return lambda it: tqdm(it, total=args.episodes, desc="eval", unit="ep", leave=False)
 
 
-def meta(args: argparse.Namespace, who: str, cfg: Any, elapsed: float) -> dict[str, Any]:
+def meta(
+    args: argparse.Namespace, who: str, cfg: Any, elapsed: float, kept: dict[str, Any] | None
+) -> dict[str, Any]:
     from mjnav.world.config import as_dict
 
     return {
@@ -183,6 +218,8 @@ def meta(args: argparse.Namespace, who: str, cfg: Any, elapsed: float) -> dict[s
         "episodes": args.episodes,
         "seed": args.seed,
         "greedy": args.greedy,
+        "mask": args.mask,
+        "kept": kept,
         "env": as_dict(cfg),
         "physics": physics_overrides(args),
         "wall_seconds": round(elapsed, 3),
@@ -190,7 +227,12 @@ def meta(args: argparse.Namespace, who: str, cfg: Any, elapsed: float) -> dict[s
 
 
 def report(
-    args: argparse.Namespace, who: str, results: dict[str, Any], cfg: Any, elapsed: float
+    args: argparse.Namespace,
+    who: str,
+    results: dict[str, Any],
+    cfg: Any,
+    elapsed: float,
+    kept: dict[str, Any] | None,
 ) -> int:
     from learners.evaluation.evaluate import write_json
 
@@ -203,7 +245,12 @@ def report(
     )
     for key, value in results.items():
         print(f"  {key:<20} {value}")
+    if kept is not None:
+        print(
+            f"  mask {args.mask}: {kept['edges_kept']:.2%} of the edges kept, "
+            f"{kept['nodes_kept']:.2%} of the nodes"
+        )
     if args.json:
-        write_json(args.json, results, meta(args, who, cfg, elapsed))
+        write_json(args.json, results, meta(args, who, cfg, elapsed, kept))
         print(f"wrote {args.json}")
     return 0

@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 import mjnav
-from mjnav.experiments.scenario import EvalSpec, Scenario, Variant, beside
+from mjnav.experiments.scenario import EvalSpec, Scenario, Variant, beside, masks_variant
 from mjnav.experiments.summary import read_summary, summary_lines
 from mjnav.experiments.training import make_agent, train_spec, trainer
 from mjnav.world.config import as_dict
@@ -374,16 +374,20 @@ def _analyse(scenario, variant, seed, trained_dir: Path, episodes: int, path: Pa
 
 
 def eval_job(scenario, variant, seed, spec: EvalSpec, out, budget, log) -> Job | None:
-    """One ``[[eval]]`` setting of one trained policy."""
+    """One ``[[eval]]`` setting of one trained policy (None when done, or when it masks
+    an abstractor the variant does not have)."""
+    if spec.mask != "sampled" and not masks_variant(scenario, variant):
+        return None
     path = seed_dir(out, variant, seed) / "eval" / f"{spec.name}.json"
     if path.exists():
         log(f"[eval] {variant.name} seed {seed} {spec.name}: done, skipped")
         return None
     episodes = min(spec.episodes, budget.episodes) if budget.episodes else spec.episodes
     channel = "" if spec.channel == "intact" else f", messages {spec.channel}"
+    mask = "" if spec.mask == "sampled" else f", mask {spec.mask}"
     label = (
         f"[eval] {variant.name} seed {seed} {spec.name}: {episodes} episodes on "
-        f"{spec.backend}{channel}"
+        f"{spec.backend}{channel}{mask}"
     )
     return Job(
         label,
@@ -396,10 +400,12 @@ def _evaluate(
     scenario, variant, seed, spec: EvalSpec, trained: Path, episodes: int, path: Path
 ) -> None:
     from learners.evaluation.evaluate import write_json
+    from learners.networks.random_masks import KeepRates
 
     start = time.perf_counter()
     env_cfg = scenario.eval_env(variant, spec)
-    results = evaluate_trained(trained, env_cfg, episodes, spec, seed)
+    rates = KeepRates()
+    results = evaluate_trained(trained, env_cfg, episodes, spec, seed, keep_rates=rates)
     meta = {
         "variant": variant.name,
         "train_seed": seed,
@@ -408,6 +414,8 @@ def _evaluate(
         "seed": spec.seed,
         "greedy": spec.greedy,
         "channel": spec.channel,
+        "mask": spec.mask,
+        "kept": rates.summary(),
         "env": as_dict(env_cfg),
         "physics": dict(spec.physics),
         "wall_s": round(time.perf_counter() - start, 1),
@@ -452,19 +460,25 @@ def _play_baseline(scenario, spec: EvalSpec, baseline: str, episodes: int, path:
 
 
 def evaluate_trained(
-    run_dir: Path, env_cfg, episodes: int, spec: EvalSpec, seed: int, progress=None
+    run_dir: Path, env_cfg, episodes: int, spec: EvalSpec, seed: int, progress=None, keep_rates=None
 ):
     """The estimates of the trained policy in ``run_dir`` on ``episodes`` of ``spec``'s
     episodes in ``env_cfg``, as every evaluation of a scenario (and ``mjnav eval``) plays
     them: on the grid all at once (``learners.evaluation.batch``, unless ``spec.batched``
     is false), else one by one in the env (``progress`` wraps their iterator); ``seed``,
-    the training seed, seeds the policy's samples."""
+    the training seed, seeds the policy's samples and, with a ``random`` mask, the
+    mask's draws. ``keep_rates`` (``learners.networks.random_masks.KeepRates``) counts
+    what the abstractor's masks keep on the grid."""
     if spec.backend == "grid" and spec.batched:
-        return _evaluate_batched(run_dir, env_cfg, episodes, spec, seed)
+        return _evaluate_batched(run_dir, env_cfg, episodes, spec, seed, keep_rates)
+    if spec.mask != "sampled":
+        raise UserError(f"mask={spec.mask!r} needs the grid backend, played batched")
     return _evaluate_envs(run_dir, env_cfg, episodes, spec, seed, progress)
 
 
-def _evaluate_batched(run_dir: Path, env_cfg, episodes: int, spec: EvalSpec, seed: int):
+def _evaluate_batched(
+    run_dir: Path, env_cfg, episodes: int, spec: EvalSpec, seed: int, keep_rates=None
+):
     import torch
 
     from learners.evaluation.batch import evaluate_batch
@@ -482,7 +496,15 @@ def _evaluate_batched(run_dir: Path, env_cfg, episodes: int, spec: EvalSpec, see
         generator=torch.Generator().manual_seed(seed),
         channel=spec.channel,
         rng=rng,
+        mask=spec.mask,
+        mask_generator=torch.Generator().manual_seed(mask_seed(seed, spec.seed)),
+        keep_rates=keep_rates,
     )
+
+
+def mask_seed(seed: int, episode_seed: int) -> int:
+    """The seed of a ``random`` mask's draws, apart from the policy's own samples."""
+    return int(np.random.SeedSequence([seed, episode_seed, 1]).generate_state(1)[0])
 
 
 def _evaluate_envs(run_dir: Path, env_cfg, episodes: int, spec: EvalSpec, seed: int, progress=None):

@@ -27,6 +27,8 @@ The paper's figures add three tables:
 
 - ``[[eval]] channel = "zero" | "shuffle"``: the same evaluation with the received
   messages zeroed or shuffled across episodes (the report's "Is the channel used?");
+  ``mask = "all" | "random"`` the same with the MLP abstractor's mask replaced by the
+  whole view graph or a random mask of its size;
 - ``[analysis]``: the channel and abstraction probes on every trained policy;
 - ``[[claim]]``: a claim of the paper as comparisons (``compare = ["mlp > none"]``) of
   one metric on an evaluation or on the training curves, decided in the report's
@@ -148,6 +150,13 @@ class EvalSpec:
     ``zero`` (all-zero bits) or ``shuffle`` (another episode's messages of the same step);
     see ``learners.evaluation.batch``. The report sets each beside the intact evaluation
     of the same setting: the drop is what the channel is worth."""
+    mask: str = "sampled"
+    """Test-time mask of an MLP abstractor (grid, batched): ``sampled`` (its own),
+    ``all`` (every node and edge kept) or ``random`` (a random mask with the sampled
+    one's kept edges per relation and kept nodes, view by view); see
+    ``learners.networks.random_masks``. Variants without an MLP abstractor skip an
+    evaluation with another mask than ``sampled``. Every evaluation records what its
+    masks kept."""
 
 
 @dataclass(frozen=True)
@@ -510,7 +519,33 @@ def validate_scenario(scenario: Scenario) -> None:
                 f"{where}: eval {spec.name!r}: channel={spec.channel!r} needs "
                 "backend='grid' with batched=true"
             )
+        _check_mask(scenario, spec)
     _validate_analysis_and_claims(scenario)
+
+
+def masks_variant(scenario: Scenario, variant: Variant) -> bool:
+    """Whether ``variant`` has an MLP abstractor, so that ``[[eval]] mask`` applies to it."""
+    policy = scenario.variant_config(variant)["policy"]
+    return policy.get("abstractor", "mlp") == "mlp" and policy.get("encoder", "rgcn") == "rgcn"
+
+
+def _check_mask(scenario: Scenario, spec: EvalSpec) -> None:
+    """An ``[[eval]] mask`` names a mode, runs batched on the grid, and applies to a
+    variant with an MLP abstractor (the others skip it)."""
+    from learners.networks.random_masks import MASK_MODES
+
+    where = f"{scenario.path}: eval {spec.name!r}: mask={spec.mask!r}"
+    if spec.mask not in MASK_MODES:
+        raise ConfigError(f"{where} is invalid: expected one of {MASK_MODES}")
+    if spec.mask == "sampled":
+        return
+    if spec.backend != "grid" or not spec.batched:
+        raise ConfigError(f"{where} needs backend='grid' with batched=true")
+    if not any(masks_variant(scenario, v) for v in scenario.variants):
+        raise ConfigError(
+            f"{where} needs a variant with an MLP abstractor (abstractor='mlp'); "
+            f"the variants are {[v.name for v in scenario.variants]}"
+        )
 
 
 def _validate_analysis_and_claims(scenario: Scenario) -> None:

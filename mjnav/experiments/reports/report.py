@@ -263,6 +263,8 @@ def _eval_meta(meta: dict[str, Any]) -> str:
     parts.append(f"{meta.get('episodes', '?')} episodes per seed")
     if meta.get("channel", "intact") != "intact":
         parts.append(f"received messages {meta['channel']}")
+    if meta.get("mask", "sampled") != "sampled":
+        parts.append(f"MLP abstractor's mask {meta['mask']}")
     return "Setting: " + "; ".join(str(p) for p in parts) + "."
 
 
