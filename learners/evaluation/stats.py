@@ -7,9 +7,15 @@ seeds of a mean over evaluation episodes. A seed is one sample of the training p
 (the same seed does not even give the same run: asynchronous updates interleave
 differently), so the seeds are the units of a comparison. Two variants are compared
 seed by seed (seed s beside seed s, on the same mazes), one difference of episode
-means per seed; each difference holds its episodes' noise as well as the seed's, so
-the spread of the differences is the whole uncertainty. The interval is Student's t
-over those differences, with n − 1 degrees of freedom:
+means per seed; each difference holds its episodes' noise as well as the seed's. The
+held-out mazes are one fixed set, the same for every seed and variant, so the
+inference is about that set: the variation of a fresh draw of mazes is not in it (on
+the held-out reward comparisons of the kept 8M figures, the standard error of the
+mazes' share, the covariance of the seeds' per-maze differences, is 0.000–0.0025,
+beside 0.0025–0.020 over the seeds). A fixed baseline set beside every seed contributes its own
+episodes' noise to none of the differences' spread, so a comparison with a baseline
+reads a little narrower than it is. The interval is Student's t over the per-seed
+differences, with n − 1 degrees of freedom:
 
     mean ± t(0.975, n − 1) · s / √n
 
@@ -31,8 +37,10 @@ what "supported" should mean.
 the per-seed differences at level α, the power at a true effect δ with spread σ over n
 seeds is that of the noncentral t with n − 1 degrees of freedom and noncentrality
 δ√n / σ. The minimum detectable effect is the δ with 80% power at the n seeds a
-comparison has; ``seeds_needed`` is the smallest n with 80% power at the observed δ
-and σ.
+comparison has; ``seeds_needed`` is the smallest n with 80% power at a given δ and σ.
+At the observed δ and σ this is a post-hoc figure: σ from 3 seeds is uncertain by a
+factor of several (``spread_limits``), and the seeds needed scale with σ², so it is
+given with the range that σ's 80% interval implies.
 
 **Mutual information** (``mutual_information``). This is the plug-in estimate in bits,
 with the Miller–Madow correction, of two discrete sequences. ``permutation_null`` gives
@@ -113,9 +121,9 @@ def _finite(values: Sequence[float], name: str) -> np.ndarray:
 
 def t_half_width(values: Sequence[float], confidence: float = 1 - ALPHA) -> float:
     """Half-width of the t interval of the mean of ``values`` (n − 1 degrees of
-    freedom); nan below 2 values."""
-    x = _finite(values, "t_half_width")
-    if x.size < 2:
+    freedom); nan below 2 values or where a value is nan (a seed without the metric)."""
+    x = np.asarray(values, dtype=np.float64).reshape(-1)
+    if x.size < 2 or not np.all(np.isfinite(x)):
         return math.nan
     q = float(sps.t.ppf(0.5 + confidence / 2, x.size - 1))
     return q * float(x.std(ddof=1)) / math.sqrt(x.size)
@@ -123,15 +131,15 @@ def t_half_width(values: Sequence[float], confidence: float = 1 - ALPHA) -> floa
 
 def seed_t_test(values: Sequence[float], confidence: float = 1 - ALPHA) -> SeedTest:
     """The t interval and two-sided p-value of the mean of per-seed ``values`` (module
-    docstring). Values that do not vary give a zero-width interval, p = 1 at a mean of 0
-    and p = 0 elsewhere."""
+    docstring). Values that do not vary give a zero-width interval and no p-value
+    (nan): there is no spread to test against."""
     x = _finite(values, "seed_t_test")
     if x.size < 2:
         return SeedTest(tuple(x.tolist()), None, math.nan)
     mean, half = float(x.mean()), t_half_width(x, confidence)
     sd = float(x.std(ddof=1))
-    if sd == 0.0:
-        p = 1.0 if mean == 0.0 else 0.0
+    if sd <= 1e-12 * max(1.0, abs(mean)):  # equal values, up to the mean's rounding
+        p = math.nan
     else:
         t = mean / (sd / math.sqrt(x.size))
         p = float(2 * sps.t.sf(abs(t), x.size - 1))
@@ -190,6 +198,18 @@ def minimum_detectable_effect(
         high *= 2.0
     ncp = optimize.brentq(gap, 0.0, high, xtol=1e-10)
     return ncp * sd / math.sqrt(seeds)
+
+
+def spread_limits(sd: float, seeds: int, confidence: float = 0.8) -> tuple[float, float]:
+    """The ``confidence`` interval of a normal spread whose estimate from ``seeds``
+    values is ``sd`` (chi-square with n − 1 degrees of freedom); nans below 2 seeds."""
+    if seeds < 2 or not math.isfinite(sd):
+        return math.nan, math.nan
+    df = seeds - 1
+    tail = (1 - confidence) / 2
+    low = sd * math.sqrt(df / float(sps.chi2.ppf(1 - tail, df)))
+    high = sd * math.sqrt(df / float(sps.chi2.ppf(tail, df)))
+    return low, high
 
 
 def seeds_needed(

@@ -558,7 +558,7 @@ def _validate_analysis_and_claims(scenario: Scenario) -> None:
         raise ConfigError(f"{where}: [analysis] variants {unknown} are not variants {names}")
     evals = {e.name: e for e in scenario.evals}
     seen = set()
-    primary: dict[tuple[str, str, str], ClaimSpec] = {}
+    primary: dict[tuple[str, ...], ClaimSpec] = {}
     for claim in scenario.claims:
         if claim.name in seen:
             raise ConfigError(f"{where}: claim names repeat: {claim.name!r}")
@@ -587,14 +587,15 @@ def _validate_analysis_and_claims(scenario: Scenario) -> None:
             raise ConfigError(f"{where}: {exc}") from None
         if claim.family == "primary":
             for a_name, _, b_name in pairs:
-                key = (*sorted((a_name, b_name)), claim.eval)
+                key = tuple(sorted((a_name, b_name)))
                 other = primary.setdefault(key, claim)
-                if other.metric != claim.metric:
+                if other is not claim:
                     raise ConfigError(
-                        f"{where}: claims {other.name!r} and {claim.name!r} test "
-                        f"{a_name} against {b_name} on {claim.eval or 'the training curve'} "
-                        f"in {other.metric!r} and in {claim.metric!r}: a question has one "
-                        "primary test; give one of them role = 'secondary'"
+                        f"{where}: claims {other.name!r} and {claim.name!r} both test "
+                        f"{a_name} against {b_name} as primary ({other.metric} on "
+                        f"{other.eval or 'the training curve'}, {claim.metric} on "
+                        f"{claim.eval or 'the training curve'}): a question has one "
+                        "primary test; give the other role = 'secondary'"
                     )
         baselines = {f"baseline-{b}" for b in evals[claim.eval].baselines} if claim.eval else set()
         for a_name, _, b_name in pairs:

@@ -50,8 +50,22 @@ def test_a_verdict_word_for_each_branch():
     assert claim_verdict([up, up]) == "supported"
     assert claim_verdict([up, against]) == "mixed"
     assert claim_verdict([against, flat]) == "contradicted"
-    assert claim_verdict([up, spread, flat]) == "not decidable below 8 seeds"
+    assert claim_verdict([up, spread]) == "not decidable below 8 seeds"
+    # A comparison no seed count decides leaves the claim, which needs it, not decided.
+    assert claim_verdict([up, spread, flat]) == "not decided"
     assert claim_verdict([up, flat]) == "not decided"
+    assert claim_verdict([up, Comparison("a", ">", "b", None)]) == "not decided"
+    # Spread seeds leaning the other way: more seeds are expected to contradict.
+    leaning = compared([0.022, 0.001, 0.022], "<")
+    assert leaning.status == "not decidable below 8 seeds (observed against the claim)"
+    assert claim_verdict([spread, leaning]) == (
+        "not decidable below 8 seeds (observed against the claim)"
+    )
+    # The seeds needed, at the ends of the spread's 80% interval.
+    low, high = spread.needed_range
+    assert low is not None and low < 8 and (high is None or high > 8)
+    # Seeds that do not vary: no test, not decided.
+    assert compared([0.1, 0.1, 0.1]).status == "not decided"
     # The MDE is what its seeds detect with 80% power at the family's level.
     assert spread.detectable == pytest.approx(
         minimum_detectable_effect(spread.test.sd, 3, 0.05), rel=1e-9
@@ -82,7 +96,7 @@ def test_claims_on_an_evaluation_and_on_curves():
             s: [{"step": 1.0, "reward": m}, {"step": 2.0, "reward": m + 0.1}]
             for s, m in enumerate(ms)
         }
-        for v, ms in {"mlp": [1.0, 1.1, 1.2], "none": [1.5, 1.6, 1.7]}.items()
+        for v, ms in {"mlp": [1.0, 1.1, 1.2], "none": [1.5, 1.62, 1.68]}.items()
     }
     claims = [
         {"name": "abstraction", "eval": "d", "metric": "reward",
@@ -92,7 +106,8 @@ def test_claims_on_an_evaluation_and_on_curves():
     ]  # fmt: skip
     got = [claim_verdict(decide(c, curves, evals)) for c in claims]
     assert got[0] == "supported" and got[2] == "contradicted"
-    assert got[1].startswith("not decid")  # rgae: +0.5, −0.1, +0.55 over 3 seeds
+    # rgae: +0.5, −0.1, +0.55 over 3 seeds; more seeds would decide it
+    assert got[1].startswith("not decidable below")
     # A run still training is compared over the steps both have: none's later, higher
     # evaluations do not count against mlp's shorter curve.
     curves["none"][0].append({"step": 3.0, "reward": 9.0})
@@ -239,6 +254,7 @@ eval = "d"
 name = "curve"
 compare = ["mlp > none"]
 metric = "timeout"
+role = "secondary"
 
 [report]
 curves = ["reward"]
@@ -282,8 +298,8 @@ curves = []
         (('metric = "timeout"', 'metric = "joy"'), "metric='joy' is invalid"),
         (("episodes = 3", "episodes = -1"), "episodes=-1 is invalid"),
         (("[analysis]", '[analysis]\nvariants = ["x"]'), r"variants \['x'\]"),
-        (('name = "curve"\n', 'name = "curve"\nrole = "main"\n'), "role='main' is invalid"),
-        (('name = "curve"\n', 'name = "curve"\neval = "d"\n'), "a question has one primary test"),
+        (('role = "secondary"', 'role = "main"'), "role='main' is invalid"),
+        (('role = "secondary"', 'role = "primary"'), "a question has one primary test"),
     ],
 )
 def test_bad_claims_channels_and_analyses_are_named(tmp_path, edit, match):
@@ -413,6 +429,35 @@ def test_an_intervened_evaluation_meets_its_intact_one_across_a_new_env_key():
     assert "`far`" not in text  # another density has no intact reference
 
 
+def test_only_the_team_success_drops_of_variants_with_a_channel_are_tested():
+    from mjnav.experiments.reports.probes import channel_section
+
+    def run(channel, drop, seed=0):
+        rng = np.random.default_rng(seed)
+        meta = {"backend": "grid", "seed": 10, "greedy": False, "channel": channel}
+        return {
+            v: {
+                s: {
+                    **meta,
+                    "env": {"size": [7, 7], "comm_bits": bits, "n_agents": 2},
+                    "metrics": {
+                        m: {"values": list(rng.normal(1.0 - drop * (bits > 0) * (s + 3), 0.1, 60))}
+                        for m in ("team_success", "reward", "spl")
+                    },
+                }
+                for s in range(3)
+            }
+            for v, bits in (("bits_0", 0), ("bits_6", 6))
+        }
+
+    text = "\n".join(channel_section({"d": run("intact", 0.0), "d_zero": run("zero", 0.1, 1)}, {}))
+    rows = {line.split(" | ")[0]: line for line in text.splitlines() if "`d_zero`" in line}
+    tested = rows["| bits_6"].split(" | ")
+    # team success tested and decided (drops of about 0.3, 0.4, 0.5); reward and SPL not
+    assert ", p " in tested[3] and ", p " not in tested[4] and ", p " not in tested[5]
+    assert ", p " not in rows["| bits_0"]  # no channel: the noise, untested
+
+
 def test_the_mutual_information_table_shows_the_episode_null_where_every_seed_has_it():
     from mjnav.experiments.reports.probes import channel_section
 
@@ -446,7 +491,5 @@ def test_each_role_is_a_family_of_its_own(tmp_path):
     assert "**reward**" in primary and "**timeout**" in secondary and "**spl**" in exploratory
     # A secondary claim may repeat a primary comparison in another metric.
     path = tmp_path / "two.toml"
-    path.write_text(
-        TWO.replace('name = "curve"\n', 'name = "curve"\neval = "d"\nrole = "secondary"\n')
-    )
+    path.write_text(TWO.replace('name = "curve"\n', 'name = "curve"\neval = "d"\n'))
     assert [c.family for c in load_scenario(path).claims] == ["primary", "secondary"]

@@ -4,8 +4,9 @@
 set beside the intact evaluation of the same setting (same backend, env and episodes).
 The drop, intact − intervened, is one difference of episode means per seed on the
 episodes both played, tested over seeds (``learners.evaluation.stats.seed_t_test``).
-The drops of a report are one family of secondary checks, their p-values adjusted
-together by Holm's method (``learners.evaluation.stats.holm``).
+The team-success drops of the variants with a channel are one family of secondary
+checks, their p-values adjusted together by Holm's method
+(``learners.evaluation.stats.holm``); the others are shown untested.
 
 **What the symbols carry.** This comes from each seed's ``analysis/probes.json``
 (``learners.evaluation.probes``). It gives the mutual information between a sender's
@@ -77,8 +78,11 @@ CHANNEL_TEXT = (
     "step, the messages received in another episode, never the episode's own; "
     "learners.evaluation.batch.ChannelIntervention). Each cell: the intervened mean, and "
     "the drop (intact − intervened: one difference of episode means per seed, on the same "
-    "mazes) with its 95% t interval over seeds and its two-sided p-value adjusted by "
-    "Holm's method over every drop of the table (secondary checks, not the paper's)."
+    "mazes) with its 95% t interval over seeds. The team-success drops of the variants "
+    "with a channel are tested, their two-sided p-values adjusted together by Holm's "
+    "method (secondary checks, not the paper's); a variant without a channel shows the "
+    "noise of sampled policies on the same mazes, and the reward and SPL drops are shown "
+    "untested (reward is agent success plus team success: the same test)."
 )
 """The caption of the table of intervened evaluations ("Is the channel used?")."""
 
@@ -135,9 +139,16 @@ def _channel(per_variant: dict) -> str:
     return first_meta(per_variant).get("channel", "intact")
 
 
+TESTED_DROP = "team_success"
+"""The drop tested for the channel's worth: team success (reward is agent success plus
+team success, the same test; SPL's drop is shown beside it, untested)."""
+
+
 def _drop_rows(evals: dict) -> list[str]:
-    """One row per variant of each intervened evaluation that has an intact reference,
-    every drop of the table adjusted together (module docstring)."""
+    """One row per variant of each intervened evaluation that has an intact reference.
+    The team-success drops of the variants with a channel are one family, adjusted
+    together (module docstring); a variant without one (0 bits) shows the noise of
+    sampled policies on the same mazes and is not tested."""
     intact = {n: pv for n, pv in evals.items() if _channel(pv) == "intact"}
     found = []
     for name, per_variant in evals.items():
@@ -152,24 +163,38 @@ def _drop_rows(evals: dict) -> list[str]:
             if reference:
                 found.append((variant, reference, per_seed, name, base, _channel(per_variant)))
     drops = [_drops(reference, per_seed, variant) for variant, reference, per_seed, *_ in found]
-    flat = adjust([c for row in drops for c, _ in row if c is not None])
-    adjusted = iter(flat)
+    tested = [
+        (r, k)
+        for r, ((_, _, per_seed, *_), row) in enumerate(zip(found, drops, strict=True))
+        if _has_channel(per_seed)
+        for k, m in enumerate(DROP_METRICS)
+        if m == TESTED_DROP and row[k][0] is not None
+    ]
+    adjusted = adjust([drops[r][k][0] for r, k in tested])
+    for (r, k), c in zip(tested, adjusted, strict=True):
+        drops[r][k] = (c, drops[r][k][1])
     rows = []
     for (variant, _, _, name, base, how), row in zip(found, drops, strict=True):
         cells, seeds = [], 0
         for c, mean in row:
-            if c is None:
+            if c is None or c.test is None:
                 cells.append("–")
                 continue
-            c = next(adjusted)
             seeds = max(seeds, c.seeds)
-            interval = str(c.test.interval) if c.test and c.test.interval else "–"
-            p = "–" if math.isnan(c.p_adjusted) else f"{c.p_adjusted:.3f}"
-            cells.append(f"{mean:.3f} (drop {interval}, p {p})")
+            interval = str(c.test.interval) if c.test.interval else "–"
+            p = "" if math.isnan(c.p_adjusted) else f", p {c.p_adjusted:.3f}"
+            cells.append(f"{mean:.3f} (drop {interval}{p})")
         rows.append(
             f"| {variant} | {how} (`{name}` vs `{base}`) | {seeds} | " + " | ".join(cells) + " |"
         )
     return rows
+
+
+def _has_channel(per_seed: dict) -> bool:
+    """Whether the evaluated policy sends messages (its env has message bits and more
+    than one robot)."""
+    env = next(iter(per_seed.values())).get("env") or {}
+    return env.get("comm_bits", 0) > 0 and env.get("n_agents", 2) > 1
 
 
 def _drops(reference: dict, per_seed: dict, variant: str) -> list[tuple[Comparison | None, float]]:

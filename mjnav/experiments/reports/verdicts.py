@@ -10,9 +10,11 @@ Seed s of one variant is set beside seed s of the other, on the seeds both have.
 evaluation, each seed gives one difference of episode means on the same mazes (the
 episodes both played); on the training curve, one difference of the seeds' mean over
 their periodic evaluations (over the evaluation steps every seed of both sides has). A
-baseline is one fixed policy played once: each seed is set beside it. The interval is
-Student's t over the per-seed differences (n − 1 degrees of freedom), the p-value is
-two-sided.
+baseline is one fixed policy played once: each seed is set beside it (its own episodes'
+noise is then in no difference's spread). The interval is Student's t over the per-seed
+differences (n − 1 degrees of freedom), the p-value is two-sided. The held-out mazes
+are one fixed set shared by every seed and variant: the inference is about that set
+(``learners.evaluation.stats``).
 
 **Each role is a family** whose p-values are adjusted together by Holm's method
 (``learners.evaluation.stats.holm``): within a report, the paper's primary comparisons
@@ -23,17 +25,24 @@ A comparison is:
 - *contradicted* when its adjusted p is below 0.05 and its difference on the other side;
 - *not decidable below N seeds* when it is neither, and N > n seeds would give the t
   test 80% power at the observed difference and spread, at its family's Bonferroni
-  level 0.05 / m (the level of Holm's first step, the strictest it can meet);
+  level 0.05 / m (the level of Holm's first step, the strictest it can meet), with
+  "(observed against the claim)" where the difference lies on the other side: there
+  more seeds are expected to contradict it;
 - *not decided* when it is neither and no seed count up to ``MAX_SEEDS`` would decide
-  it at the observed difference (or the seeds it has already should).
+  it at the observed difference (or the per-seed differences do not vary at all).
+
+The seeds needed are post-hoc: from 3 seeds the spread is uncertain by a factor of
+several, and N scales with its square, so each row also gives the N that the ends of
+the spread's 80% interval imply (``learners.evaluation.stats.spread_limits``).
 
 The claim is:
 - **mixed** when one comparison is supported and another contradicted;
 - **contradicted** when a comparison is contradicted and none supported;
 - **supported** when every comparison is;
-- **not decidable below N seeds** otherwise, N the most seeds any undecided comparison
-  needs, when that is known;
-- **not decided** otherwise.
+- **not decided** when a comparison is not decided or has no data (the claim needs
+  every comparison);
+- **not decidable below N seeds** otherwise, N the most seeds any comparison needs,
+  "(observed against the claim)" when one of them lies on the other side.
 
 Each row gives the per-seed differences, the interval, the adjusted p-value and the
 minimum detectable effect at 80% power (``stats.minimum_detectable_effect``) for its
@@ -58,6 +67,7 @@ from learners.evaluation.stats import (
     minimum_detectable_effect,
     seed_t_test,
     seeds_needed,
+    spread_limits,
 )
 from mjnav.experiments.scenario import CLAIM_ROLES, ClaimSpec, beside
 
@@ -105,7 +115,27 @@ class Comparison:
         return seeds_needed(abs(self.test.estimate), self.test.sd, self.level, most=MAX_SEEDS)
 
     @property
+    def needed_range(self) -> tuple[int | None, int | None]:
+        """The seeds needed at the two ends of the spread's 80% interval (None: more
+        than ``MAX_SEEDS``, or no test)."""
+        if self.test is None or self.seeds < 2:
+            return None, None
+        effect = abs(self.test.estimate)
+        low, high = spread_limits(self.test.sd, self.seeds)
+        return (
+            seeds_needed(effect, low, self.level, most=MAX_SEEDS),
+            seeds_needed(effect, high, self.level, most=MAX_SEEDS),
+        )
+
+    @property
+    def against(self) -> bool:
+        """Whether the observed difference lies on the other side of the claim."""
+        return self.test is not None and (self.test.estimate > 0) != (self.op == ">")
+
+    @property
     def status(self) -> str:
+        """The comparison's verdict word (module docstring). Before ``adjust`` it reads
+        the unadjusted p-value, a family of one."""
         t = self.test
         if t is None:
             return "no data"
@@ -113,11 +143,14 @@ class Comparison:
             return "not decidable below 2 seeds"
         p = t.p if math.isnan(self.p_adjusted) else self.p_adjusted
         if p < ALPHA:
-            return "supported" if (t.estimate > 0) == (self.op == ">") else "contradicted"
+            return "contradicted" if self.against else "supported"
         needed = self.needed
-        if needed is not None and needed > t.seeds:
-            return f"not decidable below {needed} seeds"
-        return "not decided"
+        if math.isnan(p) or needed is None or needed <= t.seeds:
+            return "not decided"
+        return f"not decidable below {needed} seeds" + AGAINST * self.against
+
+
+AGAINST = " (observed against the claim)"
 
 
 def claim_verdict(comparisons: list[Comparison]) -> str:
@@ -129,10 +162,11 @@ def claim_verdict(comparisons: list[Comparison]) -> str:
         return "contradicted"
     if statuses and all(s == "supported" for s in statuses):
         return "supported"
-    below = [int(s.split()[3]) for s in statuses if s.startswith("not decidable below")]
-    if below:
-        return f"not decidable below {max(below)} seeds"
-    return "not decided"
+    if not statuses or any(s in ("not decided", "no data") for s in statuses):
+        return "not decided"
+    below = [c for c, s in zip(comparisons, statuses, strict=True) if s.startswith("not decidable")]
+    most = max(int(s.split()[3]) for s in statuses if s.startswith("not decidable"))
+    return f"not decidable below {most} seeds" + AGAINST * any(c.against for c in below)
 
 
 def episode_values(per_seed: dict[int, dict[str, Any]], metric: str) -> dict[int, np.ndarray]:
@@ -166,7 +200,7 @@ def curve_means(
 def paired(a: str, xa: dict[int, T], b: str, xb: dict[int, T]) -> tuple[list[T], list[T]]:
     """Both sides' values on the seeds both have, in seed order, seed s beside seed s. A
     baseline is one fixed policy (played once, as seed 0): it stands beside every seed of
-    the other side, so only its episodes are redrawn."""
+    the other side."""
     if _is_reference(a, xa) and not _is_reference(b, xb):
         xa = dict.fromkeys(xb, next(iter(xa.values())))
     elif _is_reference(b, xb) and not _is_reference(a, xa):
@@ -293,11 +327,13 @@ def claims_section(meta: dict[str, Any], curves: dict, evals: dict, complete: in
         "exploratory). A comparison is supported or contradicted at adjusted p < 0.05 on "
         "the claimed or the other side; otherwise the seeds it would need for 80% power "
         "at its observed difference and spread (at the family's level 0.05 / m) say whether "
-        "more seeds can decide it. MDE: the "
-        "smallest difference its seeds detect with 80% power at the family's level "
-        "0.05 / m. A claim is supported when every comparison is, contradicted when one "
-        "is and none supported, mixed when both occur "
-        "(mjnav.experiments.reports.verdicts).",
+        "more seeds can decide it, and in brackets the seeds at the ends of the spread's "
+        '80% interval: a post-hoc figure, uncertain with so few seeds. "Observed against '
+        'the claim": more seeds are expected to contradict it. MDE: the smallest '
+        "difference its seeds detect with 80% power at the family's level 0.05 / m. A "
+        "claim is supported when every comparison is, contradicted when one is and none "
+        "supported, mixed when both occur, not decided when a comparison no count of "
+        "seeds up to 50 decides is among them (mjnav.experiments.reports.verdicts).",
         "",
     ]
     if complete < planned:
@@ -312,6 +348,8 @@ def claims_section(meta: dict[str, Any], curves: dict, evals: dict, complete: in
         if not group:
             continue
         heading, words = FAMILY_HEADINGS[family]
+        if family == "primary" and not all(c.get("paper", True) for c, _ in group):
+            words = "What each claims:"
         lines += heading + _claims_table(group)
         texts = [f"- **{c['name']}**: {c['text']}" for c, _ in group if c.get("text")]
         if texts:
@@ -326,10 +364,16 @@ def _p(value: float) -> str:
 
 
 def _needed(c: Comparison) -> str:
-    """The seeds for 80% power at the observed difference: N, "> MAX_SEEDS", or –."""
+    """The seeds for 80% power at the observed difference, with the range the spread's
+    80% interval implies: "N (lo–hi)", "> MAX_SEEDS" for more, or –."""
     if c.test is None or c.seeds < 2:
         return "–"
-    return str(c.needed) if c.needed is not None else f"> {MAX_SEEDS}"
+
+    def count(n: int | None) -> str:
+        return str(n) if n is not None else f"> {MAX_SEEDS}"
+
+    low, high = c.needed_range
+    return f"{count(c.needed)} ({count(low)}–{count(high)})"
 
 
 def _claims_table(group: list[tuple[dict[str, Any], list[Comparison]]]) -> list[str]:

@@ -13,6 +13,7 @@ from learners.evaluation.stats import (
     power,
     seed_t_test,
     seeds_needed,
+    spread_limits,
     t_half_width,
 )
 
@@ -52,9 +53,10 @@ def test_the_seed_interval_is_students_t_over_the_per_seed_values():
     assert t_half_width([0.022, 0.001, 0.022]) == pytest.approx(0.030118, abs=1e-5)
     one = seed_t_test([0.3])
     assert one.interval is None and np.isnan(one.p) and np.isnan(t_half_width([0.3]))
+    # Seeds that do not vary: no spread to test against, so no p-value.
     flat = seed_t_test([0.1, 0.1])
-    assert flat.p == 0.0 and flat.interval.low == flat.interval.high == pytest.approx(0.1)
-    assert seed_t_test([0.0, 0.0]).p == 1.0
+    assert np.isnan(flat.p) and flat.interval.low == flat.interval.high == pytest.approx(0.1)
+    assert np.isnan(t_half_width([0.1, float("nan"), 0.2]))  # a seed without the value
     with pytest.raises(ValueError, match="no values"):
         seed_t_test([])
     with pytest.raises(ValueError, match="not all finite"):
@@ -176,3 +178,15 @@ def test_the_block_null_matches_a_pairing_built_by_hand_on_interleaved_blocks():
         xs += list(x[mine])
         ys += [y[theirs[k % theirs.size]] for k in range(mine.size)]
     assert got[0] == pytest.approx(mutual_information(xs, ys))
+
+
+def test_the_spread_limits_are_chi_square_and_hold_80_percent():
+    # 3 seeds, s = 1: χ²(0.9, 2) = −2 ln 0.1 = 4.6052 and χ²(0.1, 2) = −2 ln 0.9 = 0.2107,
+    # so the 80% interval is sqrt(2 / 4.6052) = 0.6590 to sqrt(2 / 0.2107) = 3.0808.
+    low, high = spread_limits(1.0, 3)
+    assert low == pytest.approx(0.6590, abs=1e-4) and high == pytest.approx(3.0808, abs=1e-4)
+    rng = np.random.default_rng(5)
+    samples = rng.normal(0.0, 2.0, size=(4000, 3))
+    limits = [spread_limits(float(np.std(row, ddof=1)), 3) for row in samples]
+    assert np.mean([lo <= 2.0 <= hi for lo, hi in limits]) == pytest.approx(0.8, abs=0.025)
+    assert all(np.isnan(v) for v in spread_limits(1.0, 1))
