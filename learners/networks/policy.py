@@ -59,7 +59,7 @@ from learners.networks.random_masks import (
 )
 from learners.networks.rgcn import RGCN
 from mjnav.world.config import MAX_COMM_BITS, ConfigError, check
-from mjnav.world.graph import resolve_relations, view_adjacency
+from mjnav.world.graph import is_star, resolve_relations, view_adjacency
 from mjnav.world.tiles import N_TILE_CLASSES
 
 CORES = ("gru", "none")
@@ -179,6 +179,14 @@ class PolicyConfig:
         )
         check(self.view >= 1 and self.view % 2 == 1, "view", self.view, "an odd positive integer")
         resolve_relations(self.relations)
+        check(
+            not (is_star(self.relations) and self.abstractor in ("mlp", "random")),
+            "abstractor",
+            self.abstractor,
+            f"'none' or 'rgae' with relations={self.relations!r}: every edge of a star touches "
+            "the agent's node, whose edges an edge abstractor keeps unscored, so it would score "
+            "nothing and remove every other node",
+        )
         self._check_abstraction_controls()
 
     def _check_abstraction_controls(self) -> None:

@@ -12,6 +12,7 @@ import torch
 from learners.networks.abstractors import MLPAbstractor, edge_index
 from learners.networks.observations import ObservationBatch
 from learners.networks.policy import AgentPolicy, PolicyConfig
+from mjnav.world.config import ConfigError
 from mjnav.world.graph import agent_node, node_features, view_adjacency
 
 torch.set_num_threads(1)
@@ -56,7 +57,7 @@ def test_the_mlp_abstractor_has_nothing_to_score_on_a_star_and_keeps_the_agent_a
     torch.testing.assert_close(fast_grad, slow_grad)
 
 
-@pytest.mark.parametrize("abstractor", ["none", "mlp"])
+@pytest.mark.parametrize("abstractor", ["none", "rgae"])
 def test_the_policy_trains_on_the_star_with_and_without_the_kernels(abstractor):
     config = PolicyConfig(
         view=VIEW,
@@ -72,8 +73,6 @@ def test_the_policy_trains_on_the_star_with_and_without_the_kernels(abstractor):
     torch.manual_seed(0)
     fast = AgentPolicy(config).double()
     slow = copy.deepcopy(fast)
-    if abstractor == "mlp":
-        slow.perception.abstractor.fused = False
     assert torch.equal(
         fast.perception.adjacency,
         torch.from_numpy(view_adjacency(VIEW, "remote4_star").astype(np.float64)),
@@ -95,3 +94,9 @@ def test_the_policy_trains_on_the_star_with_and_without_the_kernels(abstractor):
     assert a_grads[0] is not None and a_grads[0].abs().sum() > 0
     for x, y in zip(a_grads, b_grads, strict=True):
         torch.testing.assert_close(x, y)
+
+
+@pytest.mark.parametrize("abstractor", ["mlp", "random"])
+def test_an_edge_abstractor_on_a_star_is_refused_with_the_reason(abstractor):
+    with pytest.raises(ConfigError, match=r"abstractor=.* is invalid.*score\s+nothing"):
+        PolicyConfig(view=VIEW, relations="remote4_star", abstractor=abstractor)
