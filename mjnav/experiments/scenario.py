@@ -285,9 +285,18 @@ class Scenario:
 
 def beside(out: Path, source: str) -> Path:
     """A run named in a scenario (``train_from``, a variant's ``policies``) as a path:
-    absolute or existing as given, else beside the run directory ``out``."""
+    absolute or existing as given, else beside the run directory ``out``. Where ``out``
+    is a run kept in ``results/<scenario>/runs`` and nothing is beside it, the other
+    scenario's kept runs: ``results/<source's first part>/runs/<the rest>``."""
     path = Path(source)
-    return path if path.is_absolute() or path.exists() else out.parent / source
+    if path.is_absolute() or path.exists():
+        return path
+    near = out.parent / source
+    if not near.exists() and out.name == "runs" and path.parts:
+        kept = out.parent.parent / path.parts[0] / "runs" / Path(*path.parts[1:])
+        if kept.exists():
+            return kept
+    return near
 
 
 def find_scenario(name_or_path: str | Path) -> Path:

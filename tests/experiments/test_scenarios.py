@@ -738,3 +738,19 @@ def test_a_reused_run_with_other_settings_is_refused(tiny_run, tmp_path, capsys)
     assert "policy.abstractor: run 'none', asked 'mlp'" in err and "out/none" in err
     assert "point none's policies (or train_from) at a run trained so" in err
     assert not target.exists() or not any(target.rglob("*.json"))
+
+
+def test_a_kept_run_finds_the_kept_runs_of_the_scenario_it_reuses(tmp_path):
+    from mjnav.experiments.scenario import beside
+
+    kept = tmp_path / "results" / "fig2" / "runs" / "mlp"
+    kept.mkdir(parents=True)
+    out = tmp_path / "results" / "fig3" / "runs"
+    out.mkdir(parents=True)
+    assert beside(out, "fig2/mlp") == kept
+    assert beside(out, "fig2") == kept.parent  # train_from names the whole run
+    # beside a live run directory first, as `mjnav run` lays them out
+    live = tmp_path / "runs" / "fig3"
+    assert beside(live, "fig2/mlp") == tmp_path / "runs" / "fig2" / "mlp"
+    (out.parent / "fig2" / "mlp").mkdir(parents=True)
+    assert beside(out, "fig2/mlp") == out.parent / "fig2" / "mlp"
