@@ -59,7 +59,15 @@ def section(runs: Path, density: str, seeds: list[int]) -> list[str]:
         per_seed = ", ".join(f"{b / a:.2f}" if a else "–" for a, b in pairs)
         if pairs:
             total = sum(b for _, b in pairs) / sum(a for a, _ in pairs)
-            lines.append(f"- {metric}: {total:.2f} of the mean lead (per seed {per_seed})")
+            reading = (
+                "at least 80%: by that criterion the lead is regularisation, not relevance"
+                if total >= 0.8
+                else "under 80%: what the mask keeps matters"
+            )
+            lines.append(
+                f"- {metric}: {total:.2f} of the mean lead over {len(pairs)} seeds "
+                f"(per seed {per_seed}); {reading}"
+            )
     lines += ["", "What the masks kept (edges, nodes), per seed:", ""]
     for mode, suffix in MODES:
         kept = []
@@ -75,9 +83,35 @@ def section(runs: Path, density: str, seeds: list[int]) -> list[str]:
 def main(argv: list[str]) -> None:
     runs = Path(argv[1] if len(argv) > 1 else "results/paper_abstraction_controls_8m/runs")
     seeds = json.loads((runs / "scenario.json").read_text())["seeds"]
-    out = ["# What the MLP abstractor's mask does (per seed)", ""]
+    out = [
+        "# What the MLP abstractor's mask does (per seed)",
+        "",
+        "Made by `python results/abstraction_controls.py` from the eval JSONs of "
+        "`runs/` (scenario `paper_abstraction_controls_8m`). Each cell is one seed's MLP "
+        "policy minus the no-abstraction policy of the same seed, on the same episodes "
+        "(episode means). Masks: `sampled` the MLP's own (as in Figs. 2 and 3), `all` "
+        "every node and edge kept, `random` a random mask with the sampled mask's kept "
+        "edges per relation and kept nodes, view by view.",
+        "",
+    ]
     for density in densities(runs):
         out += section(runs, density, seeds)
+    planned = json.loads((runs / "scenario.json").read_text())["evals"]
+    missing = []
+    for name in planned:
+        variants = ("mlp",) if name.endswith(("_all", "_random")) else ("mlp", "none")
+        lacking = [
+            f"{v} seed {s}" for v in variants for s in seeds if load(runs, v, s, name) is None
+        ]
+        if lacking:
+            missing.append(f"{name} ({', '.join(lacking)})")
+    if missing:
+        out += [
+            "Still to run (`mjnav run paper_abstraction_controls_8m` plays them): "
+            + "; ".join(missing)
+            + ".",
+            "",
+        ]
     print("\n".join(out))
 
 
