@@ -15,6 +15,8 @@ import json
 import sys
 from pathlib import Path
 
+from learners.evaluation.stats import seed_t_test
+
 METRICS = ("team_success", "reward")
 MODES = (("sampled", ""), ("all", "_all"), ("random", "_random"))
 
@@ -68,6 +70,14 @@ def section(runs: Path, density: str, seeds: list[int]) -> list[str]:
                 f"- {metric}: {total:.2f} of the mean lead over {len(pairs)} seeds "
                 f"(per seed {per_seed}); {reading}"
             )
+            gaps = [b - a for a, b in pairs]  # random − sampled, seed by seed
+            test = seed_t_test(gaps)
+            if test.interval is not None:
+                lines.append(
+                    "  - random − sampled mask, per seed "
+                    + " / ".join(f"{g:+.3f}" for g in gaps)
+                    + f": {test.interval} (95% t interval over the seeds, p {test.p:.3f})"
+                )
     lines += ["", "What the masks kept (edges, nodes), per seed:", ""]
     for mode, suffix in MODES:
         kept = []
