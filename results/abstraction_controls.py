@@ -61,11 +61,18 @@ def section(runs: Path, density: str, seeds: list[int]) -> list[str]:
         per_seed = ", ".join(f"{b / a:.2f}" if a else "–" for a, b in pairs)
         if pairs:
             total = sum(b for _, b in pairs) / sum(a for a, _ in pairs)
-            reading = (
-                "at least 80%: by that criterion the lead is regularisation, not relevance"
-                if total >= 0.8
-                else "under 80%: what the mask keeps matters"
-            )
+            lead = seed_t_test([a for a, _ in pairs])
+            if lead.interval is not None and not lead.interval.excludes_zero:
+                reading = (
+                    f"the lead itself, {lead.interval}, is not separable from 0 on these "
+                    "seeds, so the fraction says nothing"
+                )
+            elif total >= 0.8:
+                reading = (
+                    "at least 80%: by that criterion the lead is regularisation, not relevance"
+                )
+            else:
+                reading = "under 80%: what the mask keeps matters"
             lines.append(
                 f"- {metric}: {total:.2f} of the mean lead over {len(pairs)} seeds "
                 f"(per seed {per_seed}); {reading}"
