@@ -55,6 +55,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass, replace
+from functools import cached_property
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -106,7 +107,7 @@ class Comparison:
             return math.nan
         return minimum_detectable_effect(self.test.sd, self.seeds, self.level)
 
-    @property
+    @cached_property
     def needed(self) -> int | None:
         """Seeds that give 80% power at the observed difference and spread (None: none
         up to ``MAX_SEEDS``, or no test)."""
@@ -139,15 +140,34 @@ class Comparison:
         t = self.test
         if t is None:
             return "no data"
-        if t.seeds < 2:
-            return "not decidable below 2 seeds"
-        p = t.p if math.isnan(self.p_adjusted) else self.p_adjusted
-        if p < ALPHA:
+        if self.decided:
             return "contradicted" if self.against else "supported"
-        needed = self.needed
-        if math.isnan(p) or needed is None or needed <= t.seeds:
+        below = self.decidable_below
+        if below is None:
             return "not decided"
-        return f"not decidable below {needed} seeds" + AGAINST * self.against
+        return f"not decidable below {below} seeds" + AGAINST * (self.against and t.seeds > 1)
+
+    @property
+    def decided(self) -> bool:
+        """Whether the p-value (adjusted, once ``adjust`` has run) is below ``ALPHA``."""
+        if self.test is None or self.test.seeds < 2:
+            return False
+        p = self.test.p if math.isnan(self.p_adjusted) else self.p_adjusted
+        return p < ALPHA
+
+    @property
+    def decidable_below(self) -> int | None:
+        """For a comparison with a test that is not decided: the seeds that would decide
+        it (2 below 2 seeds; ``needed`` where that is more than it has), else None."""
+        t = self.test
+        if t is None or self.decided:
+            return None
+        if t.seeds < 2:
+            return 2
+        needed = self.needed
+        if math.isnan(t.p) or needed is None or needed <= t.seeds:
+            return None
+        return needed
 
 
 AGAINST = " (observed against the claim)"
@@ -164,9 +184,8 @@ def claim_verdict(comparisons: list[Comparison]) -> str:
         return "supported"
     if not statuses or any(s in ("not decided", "no data") for s in statuses):
         return "not decided"
-    below = [c for c, s in zip(comparisons, statuses, strict=True) if s.startswith("not decidable")]
-    most = max(int(s.split()[3]) for s in statuses if s.startswith("not decidable"))
-    return f"not decidable below {most} seeds" + AGAINST * any(c.against for c in below)
+    most = max(c.decidable_below or 0 for c in comparisons)
+    return f"not decidable below {most} seeds" + AGAINST * any(c.against for c in comparisons)
 
 
 def episode_values(per_seed: dict[int, dict[str, Any]], metric: str) -> dict[int, np.ndarray]:
