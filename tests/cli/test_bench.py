@@ -95,3 +95,12 @@ def test_profile_benchmark_times_each_batch_size_and_lists_operators(capsys):
         main(["bench", "profile", "--copies", "32,x"])
     assert info.value.code == 2
     assert "'32,x' is invalid: expected positive integers" in capsys.readouterr().err
+
+
+def test_profile_benchmark_times_the_graph_encoder_alone(capsys):
+    args = ["bench", "profile", "--perception", "--only", "mlp, 0", "--batches", "4,6"]
+    assert main([*args, "--acting", "3", "--seconds", "0.03", "--rows", "5"]) == 0
+    out = capsys.readouterr().out
+    assert "paper 8 layers, mlp, 0 bits: graph encoder on one thread" in out
+    assert "forward + backward,     4 views:" in out and "forward, no grad,       3 views:" in out
+    assert "Self CPU" in out
