@@ -81,7 +81,7 @@ class KeptEdges:
     num_relations: int
     mixing: edge_kernels.MixingEdges | None = None
     """The same structure for the fused kernel of the R-GCN layer that reads the edges
-    (``learners.networks.edge_kernels.mixed_adjacency``); None: that layer uses torch ops."""
+    (``learners.networks.edge_kernels.edge_aggregate``); None: that layer uses torch ops."""
 
     def dense(self) -> Tensor:
         """The same graph as dense adjacency (batch, R, N, N)."""
@@ -238,7 +238,7 @@ def edge_index(adjacency: Tensor) -> EdgeIndex:
         node,
         neighbour,
         relation,
-        edge_kernels.MixingEdges(
+        edge_kernels.MixingEdges.build(
             as_numpy(node), as_numpy(neighbour), as_numpy(relation), n, relations
         ),
     )

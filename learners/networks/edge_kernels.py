@@ -15,10 +15,13 @@ the per-pair hidden layer:
   0.4 ms forward and 1.2 ms backward at batch 64 (the torch path: 12 ms and 12 ms);
 - ``abstract_edges``: the binary straight-through Gumbel decisions, node removal, the
   kept edge weights and the Frobenius loss (``MLPAbstractor.forward``);
-- ``mixed_adjacency``: the basis-mixed, degree-normalised adjacency of weighted edges
-  that ``learners.networks.rgcn.RGCNLayer.propagate_edges`` multiplies with.
+- ``edge_aggregate``: the message sum of the R-GCN layer that reads the kept edges
+  (``learners.networks.rgcn.RGCNLayer.propagate_edges``): for every node pair with an
+  edge, its relations' degree-normalised weights mixed through the basis coefficients,
+  times the neighbour's basis products.
 
-Together they took the paper's MLP + 6-bit policy from 1,500 to 2,650–3,030 agent-steps/s
+Together with a first version of the last one (the mixed adjacency scattered by a
+kernel, then a ``bmm``) they took the paper's MLP + 6-bit policy from 1,500 to 2,650–3,030 agent-steps/s
 of training on two cores (``mjnav bench train``). Layouts: node states enter the scoring
 feature-major (N, hidden, batch); scores, keep decisions and edge weights are
 edge-major (E, batch) in memory and reach torch as (batch, E) views of it.
@@ -454,12 +457,12 @@ def abstract_edges(
 
 
 # ---------------------------------------------------------------------------------------
-# Basis-mixed normalised adjacency of weighted edges (the post R-GCN layer)
+# The message sum of weighted edges (the R-GCN layer after the abstractor), pair by pair
 
 
 @dataclass(frozen=True)
 class MixingEdges:
-    """A weighted edge list's structure as ``mixed_adjacency`` reads it."""
+    """A weighted edge list's structure as ``edge_aggregate`` reads it."""
 
     node: np.ndarray
     """int64 (E,) aggregating node i."""
@@ -469,119 +472,243 @@ class MixingEdges:
     """int64 (E,) relation r."""
     num_nodes: int
     num_relations: int
+    pair_node: np.ndarray
+    """int64 (P,) node i of each distinct (i, j) pair with an edge, sorted by (i, j)."""
+    pair_neighbour: np.ndarray
+    """int64 (P,) node j of each pair."""
+    pair_start: np.ndarray
+    """int64 (P + 1,) the pair's edges are ``pair_edge[pair_start[p]:pair_start[p + 1]]``."""
+    pair_edge: np.ndarray
+    """int64 (E,) the edges (indices into the list above) grouped by pair."""
+
+    @classmethod
+    def build(
+        cls,
+        node: np.ndarray,
+        neighbour: np.ndarray,
+        relation: np.ndarray,
+        num_nodes: int,
+        num_relations: int,
+    ) -> MixingEdges:
+        """From the edge list; the pairs are grouped here."""
+        key = node * num_nodes + neighbour
+        order = np.argsort(key, kind="stable")
+        pairs, counts = np.unique(key[order], return_counts=True)
+        start = np.zeros(len(pairs) + 1, np.int64)
+        start[1:] = np.cumsum(counts)
+        return cls(
+            node,
+            neighbour,
+            relation,
+            num_nodes,
+            num_relations,
+            (pairs // num_nodes).astype(np.int64),
+            (pairs % num_nodes).astype(np.int64),
+            start,
+            order.astype(np.int64),
+        )
 
 
-def _mixing_forward(
-    w: Array, comp: Array, node: Array, nb: Array, rel: Array, n: int, degree: Array, out: Array
+def _aggregate_forward(
+    w: Array,
+    comp: Array,
+    p: Array,
+    node: Array,
+    rel: Array,
+    pnode: Array,
+    pnb: Array,
+    pstart: Array,
+    pedge: Array,
+    degree: Array,
+    inverse: Array,
+    out: Array,
 ) -> None:  # pragma: no cover - numba
-    # Edge-major: w (E, batch), degree (N·R, batch), out (N·B·N, batch), batch innermost.
-    edges, batch = w.shape
+    # w (E, batch) edge-major, p (B, F, N, batch) projected states, batch innermost;
+    # out (batch, N, F), zeros on entry (a node without edges aggregates nothing).
     relations, bases = comp.shape
-    for e in range(edges):
+    features = p.shape[1]
+    edges, batch = w.shape
+    for e in range(edges):  # the kept degree c_{i,r} and 1 / max(c, 1)
         slot = node[e] * relations + rel[e]
         for b in range(batch):
             degree[slot, b] += w[e, b]
-    inverse = np.empty(batch, w.dtype)
-    for e in range(edges):
-        i, r = node[e], rel[e]
-        slot = i * relations + r
+    for s in range(degree.shape[0]):
         for b in range(batch):
-            d = degree[slot, b]
-            inverse[b] = w[e, b] / d if d >= 1.0 else w[e, b]  # w / max(degree, 1)
+            d = degree[s, b]
+            inverse[s, b] = 1.0 / d if d >= 1.0 else 1.0
+    m = np.empty((bases, batch), w.dtype)
+    acc = np.zeros((features, batch), w.dtype)
+    current = -1
+    for q in range(pnode.shape[0]):
+        i, j = pnode[q], pnb[q]
+        if i != current:  # pairs are sorted by i: node i's sum is complete
+            if current >= 0:
+                for f in range(features):
+                    for b in range(batch):
+                        out[b, current, f] = acc[f, b]
+            acc[:] = 0.0
+            current = i
+        m[:] = 0.0  # the pair's mixing: Σ over its edges of w / max(c, 1) · comp[r, k]
+        for x in range(pstart[q], pstart[q + 1]):
+            e = pedge[x]
+            r = rel[e]
+            slot = i * relations + r
+            for k in range(bases):
+                c = comp[r, k]
+                for b in range(batch):
+                    m[k, b] += w[e, b] * inverse[slot, b] * c
         for k in range(bases):
-            row = (i * bases + k) * n + nb[e]
-            c = comp[r, k]
+            for f in range(features):
+                for b in range(batch):
+                    acc[f, b] += m[k, b] * p[k, f, j, b]
+    if current >= 0:
+        for f in range(features):
             for b in range(batch):
-                out[row, b] += inverse[b] * c
+                out[b, current, f] = acc[f, b]
 
 
-def _mixing_backward(
+def _aggregate_backward(
     g_out: Array,
     w: Array,
     comp: Array,
+    p: Array,
     node: Array,
-    nb: Array,
     rel: Array,
-    n: int,
+    pnode: Array,
+    pnb: Array,
+    pstart: Array,
+    pedge: Array,
     degree: Array,
+    inverse: Array,
     g_w: Array,
     g_comp: Array,
+    g_p: Array,
 ) -> None:  # pragma: no cover - numba
-    # Layouts as the forward; g_out (N·B·N, batch), g_w (E, batch).
-    edges, batch = w.shape
+    # Layouts as the forward; g_out (batch, N, F); g_w (E, batch); g_p zeros on entry.
     relations, bases = comp.shape
-    g_inv = np.zeros(degree.shape, w.dtype)
+    features, batch = p.shape[1], p.shape[3]
+    g_inverse = np.zeros(degree.shape, w.dtype)
+    gi = np.empty((features, batch), w.dtype)
+    m = np.empty((bases, batch), w.dtype)
+    gm = np.empty((bases, batch), w.dtype)
     t = np.empty(batch, w.dtype)
-    for e in range(edges):
-        i, r = node[e], rel[e]
-        slot = i * relations + r
-        t[:] = 0.0
+    current = -1
+    for q in range(pnode.shape[0]):
+        i, j = pnode[q], pnb[q]
+        if i != current:
+            for f in range(features):
+                for b in range(batch):
+                    gi[f, b] = g_out[b, i, f]
+            current = i
+        m[:] = 0.0  # the pair's mixing: Σ over its edges of w / max(c, 1) · comp[r, k]
+        for x in range(pstart[q], pstart[q + 1]):
+            e = pedge[x]
+            r = rel[e]
+            slot = i * relations + r
+            for k in range(bases):
+                c = comp[r, k]
+                for b in range(batch):
+                    m[k, b] += w[e, b] * inverse[slot, b] * c
+        first, last = pstart[q], pstart[q + 1]
+        gm[:] = 0.0
         for k in range(bases):
-            row = (i * bases + k) * n + nb[e]
-            c = comp[r, k]
-            acc = 0.0
+            for f in range(features):
+                for b in range(batch):
+                    g = gi[f, b]
+                    gm[k, b] += g * p[k, f, j, b]
+                    g_p[k, f, j, b] += m[k, b] * g
+        for s in range(first, last):  # m = Σ_e w_e / max(c, 1) · comp[r_e]
+            e = pedge[s]
+            r = rel[e]
+            slot = i * relations + r
+            t[:] = 0.0
+            for k in range(bases):
+                c = comp[r, k]
+                acc = 0.0
+                for b in range(batch):
+                    t[b] += gm[k, b] * c
+                    acc += gm[k, b] * w[e, b] * inverse[slot, b]
+                g_comp[r, k] += acc
             for b in range(batch):
-                g = g_out[row, b]
-                t[b] += g * c
-                d = degree[slot, b]
-                acc += g * (w[e, b] / d if d >= 1.0 else w[e, b])
-            g_comp[r, k] += acc
-        for b in range(batch):
-            d = degree[slot, b]
-            g_w[e, b] = t[b] / d if d >= 1.0 else t[b]
-            g_inv[slot, b] += t[b] * w[e, b]
-    for e in range(edges):  # d(1 / max(d, 1)) / dd = −1 / d² where d ≥ 1 (torch's clamp)
+                g_w[e, b] = t[b] * inverse[slot, b]
+                g_inverse[slot, b] += t[b] * w[e, b]
+    for e in range(w.shape[0]):  # d(1 / max(c, 1)) / dc = −1 / c² where c ≥ 1 (torch's clamp)
         slot = node[e] * relations + rel[e]
         for b in range(batch):
-            d = degree[slot, b]
-            if d >= 1.0:
-                g_w[e, b] -= g_inv[slot, b] / (d * d)
+            if degree[slot, b] >= 1.0:
+                v = inverse[slot, b]
+                g_w[e, b] -= g_inverse[slot, b] * v * v
 
 
-class _MixedAdjacency(torch.autograd.Function):
+class _EdgeAggregate(torch.autograd.Function):
     @staticmethod
-    def forward(ctx: Any, w: Tensor, comp: Tensor, edges: MixingEdges) -> Tensor:
-        batch, n, bases = w.shape[0], edges.num_nodes, comp.shape[1]
-        weights = _edge_major(w)
+    def forward(ctx: Any, p: Tensor, w: Tensor, comp: Tensor, edges: MixingEdges) -> Tensor:
+        batch, n = w.shape[0], edges.num_nodes
+        weights, projected = _edge_major(w), _numpy(p)
         degree = np.zeros((n * edges.num_relations, batch), weights.dtype)
-        out = np.zeros((n * bases * n, batch), weights.dtype)
-        _kernels()["mixing_forward"](
-            weights, _numpy(comp), edges.node, edges.neighbour, edges.relation, n, degree, out
+        inverse = np.empty_like(degree)
+        out = torch.zeros(batch, n, p.shape[1], dtype=w.dtype)
+        _kernels()["aggregate_forward"](
+            weights,
+            _numpy(comp),
+            projected,
+            edges.node,
+            edges.relation,
+            edges.pair_node,
+            edges.pair_neighbour,
+            edges.pair_start,
+            edges.pair_edge,
+            degree,
+            inverse,
+            out.numpy(),
         )
         # w itself (not its edge-major array, which may share its memory), so autograd's
         # version check catches an in-place change before the backward
-        ctx.save_for_backward(w, comp.detach(), torch.from_numpy(degree))
+        ctx.save_for_backward(
+            p, w, comp.detach(), torch.from_numpy(degree), torch.from_numpy(inverse)
+        )
         ctx.edges = edges
-        return torch.from_numpy(out).t().reshape(batch, n, bases * n)
+        return out
 
     @staticmethod
     def backward(ctx: Any, g_out: Tensor) -> tuple[Tensor | None, ...]:
-        w, comp, degree = ctx.saved_tensors
+        p, w, comp, degree, inverse = ctx.saved_tensors
         edges: MixingEdges = ctx.edges
-        weights = _edge_major(w)
+        weights, projected = _edge_major(w), _numpy(p)
         g_w, g_comp = np.empty_like(weights), torch.zeros_like(comp)
-        _kernels()["mixing_backward"](
-            _edge_major(g_out.reshape(len(w), -1)),
+        g_p = torch.zeros_like(p)
+        _kernels()["aggregate_backward"](
+            _numpy(g_out),
             weights,
             comp.numpy(),
+            projected,
             edges.node,
-            edges.neighbour,
             edges.relation,
-            edges.num_nodes,
+            edges.pair_node,
+            edges.pair_neighbour,
+            edges.pair_start,
+            edges.pair_edge,
             degree.numpy(),
+            inverse.numpy(),
             g_w,
             g_comp.numpy(),
+            g_p.numpy(),
         )
-        return torch.from_numpy(g_w).t(), g_comp, None
+        return g_p, torch.from_numpy(g_w).t(), g_comp, None
 
 
-def mixed_adjacency(weight: Tensor, comp: Tensor, edges: MixingEdges) -> Tensor:
-    """(batch, N, B·N) ``M[b, i, k·N + j] = Σ_{e = (i, j, r)} w_e / max(c_{i,r}, 1) · comp[r, k]``.
+def edge_aggregate(projected: Tensor, weight: Tensor, comp: Tensor, edges: MixingEdges) -> Tensor:
+    """(batch, N, F) ``Σ_{e = (i, j, r)} w_e / max(c_{i,r}, 1) · Σ_k comp[r, k] P[k, :, j]``.
 
-    ``c_{i,r} = Σ_{e at (i, r)} w_e`` is the kept degree: the mixing of
-    ``learners.networks.rgcn.RGCNLayer.propagate_edges`` with its ``edge_inverse_degree``.
+    The message sum of ``learners.networks.rgcn.RGCNLayer.propagate_edges``: ``projected``
+    (B, F, N, batch) holds the node states through each basis, ``P[k, f, j, b] = (h_b
+    V_k)[j, f]``; weight (batch, E), comp (R, B); c_{i,r} is the kept degree, the sum of
+    the weights at (i, r). The arithmetic of the torch path's basis-mixed adjacency
+    (batch, N, B·N) times P, pair by pair: each (i, j) with an edge mixes its relations'
+    weights once, then adds its B basis rows, so the dense mixed adjacency is never
+    stored and no operand is transposed per graph.
     """
-    return _MixedAdjacency.apply(weight, comp, edges)
+    return _EdgeAggregate.apply(projected, weight, comp, edges)
 
 
 def _kernels() -> dict[str, Any]:
@@ -598,8 +725,8 @@ def _kernels() -> dict[str, Any]:
                 ("scores_backward", _scores_backward),
                 ("abstract_forward", _abstract_forward),
                 ("abstract_backward", _abstract_backward),
-                ("mixing_forward", _mixing_forward),
-                ("mixing_backward", _mixing_backward),
+                ("aggregate_forward", _aggregate_forward),
+                ("aggregate_backward", _aggregate_backward),
             )
         }
     return _COMPILED

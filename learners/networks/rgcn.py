@@ -10,8 +10,8 @@ forms, each with its own layout of the same layer:
 - per graph, dense (batch, R, N, N), possibly a float mask (``propagate``);
 - per graph, a weighted edge list (``learners.networks.abstractors.KeptEdges``, the MLP
   abstractor's output): the mixed adjacency is scattered from the edges
-  (``propagate_edges``, by a fused kernel of ``learners.networks.edge_kernels`` when the
-  abstractor's edge list carries its structure).
+  (``propagate_edges``; a fused kernel of ``learners.networks.edge_kernels`` sums the
+  messages when the abstractor's edge list carries its structure).
 
 Gradients flow through masks and edge weights, the degree normalisation included.
 
@@ -183,14 +183,24 @@ class RGCNLayer(nn.Module):
 
         h (batch, N, in); ``inverse_degree`` (batch, N·R) is 1 / c_{i,r} of the kept
         edges (``edge_inverse_degree``; None when ``fused_mixing(edges, h)``: the kernel
-        takes the degrees itself). The basis-mixed adjacency (batch, N, B·N) is
-        scattered from the E edges (E·B values per graph instead of a (N, N, R) dense
-        mask), then one batched matmul aggregates.
+        takes the degrees itself). With the fused kernel the bases' products of h are
+        laid out feature-major with the batch last, (B, out, N, batch), and
+        ``learners.networks.edge_kernels.edge_aggregate`` sums the messages pair by pair
+        (at batch 512 the forward and backward took 1.2× less time than scattering the
+        mixed adjacency and one ``bmm``, whose backward copied every graph's transposed
+        matrix). The torch path scatters the basis-mixed adjacency (batch, N, B·N) from
+        the E edges (E·B values per graph instead of a (N, N, R) dense mask), then one
+        batched matmul aggregates.
         """
         batch, n = h.shape[0], h.shape[1]
         b, r = self.num_bases, self.num_relations
         if fused_mixing(edges, h):
-            mixed = edge_kernels.mixed_adjacency(edges.weight, self.comp, edges.mixing)
+            weights = self.bases.transpose(1, 2).reshape(b * self.out_channels, -1)
+            states = h.permute(2, 1, 0).reshape(self.in_channels, n * batch)
+            projected = (weights @ states).view(b, self.out_channels, n, batch)
+            messages = edge_kernels.edge_aggregate(projected, edges.weight, self.comp, edges.mixing)
+            out = torch.addmm(messages.view(batch * n, -1), h.reshape(batch * n, -1), self.root)
+            out = out.view(batch, n, self.out_channels)
         else:
             if inverse_degree is None:
                 inverse_degree = edge_inverse_degree(edges)
@@ -200,8 +210,8 @@ class RGCNLayer(nn.Module):
             k = torch.arange(b, device=h.device)
             flat = ((edges.node[:, None] * b + k) * n + edges.neighbour[:, None]).flatten()
             mixed = coef.new_zeros(batch, n * b * n).index_add(1, flat, coef.flatten(1))
-        projected = torch.matmul(h.unsqueeze(1), self.bases)  # (batch, B, N, out)
-        out = mixed.view(batch, n, b * n) @ projected.flatten(1, 2) + h @ self.root
+            projected = torch.matmul(h.unsqueeze(1), self.bases)  # (batch, B, N, out)
+            out = mixed.view(batch, n, b * n) @ projected.flatten(1, 2) + h @ self.root
         if self.bias is not None:
             out = out + self.bias
         return out if self.activation is None else ACTIVATIONS[self.activation](out)

@@ -88,43 +88,68 @@ def test_fused_abstractor_draws_the_same_noise_as_the_torch_path():
     assert not torch.equal(a.edges.weight, c.edges.weight)
 
 
+def _kept_weights(batch: int, edges: int, seed: int, dtype: torch.dtype) -> torch.Tensor:
+    """Per view: a random 0/1 mask (some nodes lose every edge), fractional weights in
+    [0, 1.5) (degrees under, at and over 1, the clamp of 1 / max(c, 1)), all ones."""
+    generator = torch.Generator().manual_seed(seed)
+    weight = torch.rand(batch, edges, dtype=dtype, generator=generator)
+    weight[0] = (weight[0] > 0.8).to(dtype)
+    weight[1] *= 1.5
+    weight[2] = 1.0
+    return weight
+
+
+@pytest.mark.parametrize("view", [5, 7, 9, 11])
+@pytest.mark.parametrize("relations", ["all14", "local8"])
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
-def test_fused_mixing_equals_the_torch_path_with_fractional_weights(dtype):
-    # Weights in [0, 1.5): degrees under, at and over 1 (the clamp of 1 / max(c, 1)).
-    features, adjacency = _views(3, 9, dtype)
+def test_fused_message_sum_equals_the_torch_path(view, relations, dtype):
+    adjacency = torch.from_numpy(view_adjacency(view, relations).astype(np.float64)).to(dtype)
+    r, n = adjacency.shape[0], view * view
     edges = edge_index(adjacency)
-    weight = (
-        torch.rand(
-            3, len(edges.mixing_node), dtype=dtype, generator=torch.Generator().manual_seed(10)
-        )
-        * 1.5
-    )
-    weight[0, :40] = 1.0
+    weight = _kept_weights(4, len(edges.mixing_node), view, dtype)
     torch.manual_seed(0)
-    layer = RGCN(8, 8, 14, num_layers=1, num_bases=3, residual=True).to(dtype)
-    h = torch.randn(3, VIEW * VIEW, 8, dtype=dtype, generator=torch.Generator().manual_seed(11))
+    layer = RGCN(8, 8, r, num_layers=1, num_bases=3, residual=True, norm=True).to(dtype)
+    h = torch.randn(4, n, 8, dtype=dtype, generator=torch.Generator().manual_seed(11))
+    target = torch.randn(4, n, 8, dtype=dtype, generator=torch.Generator().manual_seed(12))
     results = []
     for mixing in (edges.mixing, None):
         w = weight.clone().requires_grad_()
         x = h.clone().requires_grad_()
         kept = KeptEdges(
-            edges.mixing_node,
-            edges.mixing_neighbour,
-            edges.mixing_relation,
-            w,
-            VIEW * VIEW,
-            14,
-            mixing,
+            edges.mixing_node, edges.mixing_neighbour, edges.mixing_relation, w, n, r, mixing
         )
         layer.zero_grad()
         out = layer(x, kept)
-        (out * torch.linspace(-1, 1, out.numel(), dtype=dtype).view_as(out)).sum().backward()
-        results.append((out.detach(), w.grad, x.grad, layer.layers[0].comp.grad.clone()))
+        (out * target).sum().backward()
+        grads = [p.grad.clone() for p in layer.parameters()]
+        results.append([out.detach(), w.grad, x.grad, *grads])
+    tolerance = {} if dtype == torch.float32 else {"rtol": 1e-12, "atol": 1e-12}
     for a, b in zip(*results, strict=True):
-        torch.testing.assert_close(a, b)
+        assert b.abs().sum() > 0
+        torch.testing.assert_close(a, b, **tolerance)
 
 
-def test_mixed_adjacency_passes_gradcheck():
+def test_fused_message_sum_without_gradients_equals_the_one_with():
+    adjacency = torch.from_numpy(view_adjacency(7).astype(np.float32))
+    edges = edge_index(adjacency)
+    weight = _kept_weights(3, len(edges.mixing_node), 0, torch.float32)
+    layer = RGCN(8, 8, 14, num_layers=1, num_bases=2)
+    h = torch.randn(3, 49, 8, generator=torch.Generator().manual_seed(1))
+    kept = KeptEdges(
+        edges.mixing_node,
+        edges.mixing_neighbour,
+        edges.mixing_relation,
+        weight,
+        49,
+        14,
+        edges.mixing,
+    )
+    with torch.no_grad():
+        fast = layer(h, kept)
+    assert torch.equal(fast, layer(h, kept))
+
+
+def test_message_sum_passes_gradcheck():
     _, adjacency = _views(1, 0, torch.float64)
     edges = edge_index(adjacency)
     generator = torch.Generator().manual_seed(12)
@@ -132,8 +157,12 @@ def test_mixed_adjacency_passes_gradcheck():
         torch.rand(2, len(edges.mixing_node), dtype=torch.float64, generator=generator) * 0.3 + 0.2
     ).requires_grad_()
     comp = torch.randn(14, 2, dtype=torch.float64, generator=generator, requires_grad=True)
+    projected = torch.randn(
+        2, 3, VIEW * VIEW, 2, dtype=torch.float64, generator=generator, requires_grad=True
+    )
     assert torch.autograd.gradcheck(
-        lambda w, c: edge_kernels.mixed_adjacency(w, c, edges.mixing), (weight, comp)
+        lambda p, w, c: edge_kernels.edge_aggregate(p, w, c, edges.mixing),
+        (projected, weight, comp),
     )
 
 
