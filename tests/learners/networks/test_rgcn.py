@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from learners.networks import rgcn
 from learners.networks.rgcn import RGCN, RGCNLayer, normalize_adjacency
 from mjnav.world.graph import edge_list, view_adjacency
 
@@ -138,3 +139,33 @@ def test_reset_parameters_redraws_weights_and_zeroes_bias():
     before = layer.bases.detach().clone()
     layer.reset_parameters()
     assert not torch.equal(before, layer.bases) and torch.all(layer.bias == 0)
+
+
+def _stack_grads(stack: RGCN, h: torch.Tensor, adjacency: torch.Tensor) -> list[torch.Tensor]:
+    x = h.clone().requires_grad_()
+    stack.zero_grad()
+    out = stack(x, adjacency)
+    weights = torch.linspace(-1.0, 1.0, out.numel(), dtype=out.dtype).view_as(out)
+    (out * weights).sum().backward()
+    return [out.detach(), x.grad, *(p.grad.clone() for p in stack.parameters())]
+
+
+@pytest.mark.parametrize("view", [5, 7, 9, 11])
+@pytest.mark.parametrize("relations", ["all14", "local8"])
+def test_shared_graph_stack_equals_the_per_graph_path_whole_and_in_blocks(
+    view, relations, monkeypatch
+):
+    adjacency = torch.from_numpy(view_adjacency(view, relations).astype(np.float64))
+    r, n = adjacency.shape[0], view * view
+    torch.manual_seed(0)
+    stack = RGCN(7, 8, r, num_layers=3, num_bases=2, residual=True, norm=True).double()
+    h = torch.randn(5, n, 7, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
+    per_graph = _stack_grads(stack, h, adjacency.expand(5, -1, -1, -1))
+    monkeypatch.setattr(rgcn, "SHARED_CHUNK", 0)
+    whole = _stack_grads(stack, h, adjacency)
+    monkeypatch.setattr(rgcn, "SHARED_CHUNK", 2)  # blocks of 2, 2 and 1 views
+    blocks = _stack_grads(stack, h, adjacency)
+    for a, b, c in zip(whole, blocks, per_graph, strict=True):
+        assert c.abs().sum() > 0
+        torch.testing.assert_close(a, c, rtol=1e-12, atol=1e-12)
+        torch.testing.assert_close(b, c, rtol=1e-12, atol=1e-12)
