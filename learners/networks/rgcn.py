@@ -77,6 +77,61 @@ def prepare_adjacency(adjacency: Tensor) -> PreparedAdjacency:
     return PreparedAdjacency(relation_last, 1.0 / degree.clamp_min(1.0))
 
 
+class _SharedGraphLayer(torch.autograd.Function):
+    """``RGCNLayer.propagate_node_major``'s layer, ReLU optional, with its own backward.
+
+    Node-major h (N, batch, in). The bases' products H·V_k are written into one
+    (B·N, batch·out) buffer, so the aggregation over the bases is one (N, B·N) product
+    by it, accumulated into the root term and the bias (``addmm``); the backward is
+    likewise one product for the gradient of all bases' H·V_k and one for the mixing.
+    """
+
+    @staticmethod
+    def forward(
+        ctx: Any,
+        h: Tensor,
+        mixed: Tensor,
+        bases: Tensor,
+        root: Tensor,
+        bias: Tensor | None,
+        relu: bool,
+    ) -> Tensor:
+        n, batch, d_in = h.shape
+        b, d_out = bases.shape[0], bases.shape[-1]
+        flat = h.reshape(n * batch, d_in)
+        projected = flat.new_empty(b, n * batch, d_out)
+        for k in range(b):
+            torch.mm(flat, bases[k], out=projected[k])
+        out = flat @ root if bias is None else torch.addmm(bias, flat, root)
+        stacked = mixed.transpose(0, 1).reshape(n, b * n)  # [i, k·N + j] = M_k[i, j]
+        out.view(n, batch * d_out).addmm_(stacked, projected.view(b * n, batch * d_out))
+        if relu:
+            out.relu_()
+        ctx.save_for_backward(flat, projected, stacked, bases, root, out if relu else None)
+        ctx.has_bias, ctx.shape = bias is not None, (n, batch, b, d_in, d_out)
+        return out.view(n, batch, d_out)
+
+    @staticmethod
+    def backward(ctx: Any, grad: Tensor) -> tuple[Tensor | None, ...]:
+        flat, projected, stacked, bases, root, out = ctx.saved_tensors
+        n, batch, b, d_in, d_out = ctx.shape
+        g = grad.reshape(n * batch, d_out)
+        if out is not None:  # ReLU's backward: the gradient where the output is positive
+            g = torch.ops.aten.threshold_backward(g, out, 0.0)
+        g_rows = g.view(n, batch * d_out)
+        g_projected = (stacked.t() @ g_rows).view(b, n * batch, d_out)
+        g_stacked = g_rows @ projected.view(b * n, batch * d_out).t()
+        g_mixed = g_stacked.view(n, b, n).transpose(0, 1)
+        g_h = g @ root.t()
+        for k in range(b):
+            g_h.addmm_(g_projected[k], bases[k].t())
+        flat_t = flat.t()
+        g_bases = torch.stack([flat_t @ g_projected[k] for k in range(b)])
+        g_root = flat_t @ g
+        g_bias = g.sum(0) if ctx.has_bias else None
+        return g_h.view(n, batch, d_in), g_mixed, g_bases, g_root, g_bias, None
+
+
 class RGCNLayer(nn.Module):
     r"""One R-GCN layer (Schlichtkrull et al. 2018) on dense batched adjacency.
 
@@ -232,27 +287,24 @@ class RGCNLayer(nn.Module):
         """The layer on node-major states h (N, batch, in) of one graph shared by the batch.
 
         ``mixed`` is ``shared_mixing``'s (B, N, N). Every product is a plain matmul on
-        contiguous operands: H·V_k (N·batch, out) per basis, then M_k (N, N) by it viewed
-        as (N, batch·out), summed over the bases, so nothing is broadcast, permuted or
-        copied per batch element (the batch-major path ran its shared-graph aggregation
-        as a broadcast matmul that copied the adjacency for every graph: 8 layers of it
-        held the paper policy to ~800 steps/s; one (B·N, batch·out) product of all
-        bases at once needed a broadcast copy of H and cost 13% more).
+        contiguous operands (``_SharedGraphLayer``): H·V_k (N·batch, out) per basis,
+        written side by side into one (B·N, batch·out) buffer, then the bases' mixings
+        side by side, (N, B·N), by it, added to the root term and the bias in place; so
+        nothing is broadcast, permuted or copied per batch element (the batch-major path
+        ran its shared-graph aggregation as a broadcast matmul that copied the adjacency
+        for every graph: 8 layers of it held the paper policy to ~800 steps/s). Against
+        one product per basis and their sums: 1.13× the encoder's forward and backward
+        at 512 views, 1.24× its no-gradient forward at 128.
         """
-        n, batch = h.shape[0], h.shape[1]
+        n = h.shape[0]
         if h.shape[-1] != self.in_channels or mixed.shape != (self.num_bases, n, n):
             raise ValueError(
                 f"expected h (N, batch, {self.in_channels}) and mixing ({self.num_bases}, N, N); "
                 f"got h {tuple(h.shape)}, mixing {tuple(mixed.shape)}"
             )
-        flat = h.reshape(n * batch, self.in_channels)
-        out = (flat @ self.root).view(n, batch * self.out_channels)
-        for k in range(self.num_bases):
-            out = out + mixed[k] @ (flat @ self.bases[k]).view(n, batch * self.out_channels)
-        out = out.view(n, batch, self.out_channels)
-        if self.bias is not None:
-            out = out + self.bias
-        return out if self.activation is None else ACTIVATIONS[self.activation](out)
+        relu = self.activation == "relu"
+        out = _SharedGraphLayer.apply(h, mixed, self.bases, self.root, self.bias, relu)
+        return out if relu or self.activation is None else ACTIVATIONS[self.activation](out)
 
     def extra_repr(self) -> str:
         return (

@@ -169,3 +169,29 @@ def test_shared_graph_stack_equals_the_per_graph_path_whole_and_in_blocks(
         assert c.abs().sum() > 0
         torch.testing.assert_close(a, c, rtol=1e-12, atol=1e-12)
         torch.testing.assert_close(b, c, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("activation", [None, "relu", "tanh"])
+@pytest.mark.parametrize("bias", [True, False])
+def test_node_major_layer_equals_the_per_graph_layer(activation, bias):
+    adjacency = torch.from_numpy(view_adjacency(5, "local8").astype(np.float64))
+    torch.manual_seed(0)
+    layer = RGCNLayer(6, 4, 8, 3, bias=bias, activation=activation).double()
+    if bias:
+        with torch.no_grad():
+            layer.bias.normal_()
+    h = torch.randn(3, 25, 6, dtype=torch.float64, generator=torch.Generator().manual_seed(2))
+    target = torch.randn(3, 25, 4, dtype=torch.float64, generator=torch.Generator().manual_seed(3))
+    results = []
+    for node_major in (True, False):
+        x = h.clone().requires_grad_()
+        layer.zero_grad()
+        if node_major:
+            mixed = layer.shared_mixing(normalize_adjacency(adjacency))
+            out = layer.propagate_node_major(x.transpose(0, 1), mixed).transpose(0, 1)
+        else:
+            out = layer(x, adjacency.expand(3, -1, -1, -1))
+        (out * target).sum().backward()
+        results.append([out.detach(), x.grad, *(p.grad.clone() for p in layer.parameters())])
+    for a, b in zip(*results, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-12, atol=1e-12)
