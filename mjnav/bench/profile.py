@@ -17,6 +17,9 @@ forward and backward.
 
     mjnav bench profile --only "mlp, 6 bits" --copies 32,64,128 [--rollouts 5] [--rows 25]
     mjnav bench profile --perception --only "6 bits" [--batches 512,2048] [--acting 128]
+
+``--retain-memory`` first keeps freed memory in the process
+(``learners.allocator.retain_freed_memory``), as a worker that calls it does.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ import numpy as np
 import torch
 from torch.profiler import ProfilerActivity, profile
 
+from learners.allocator import retain_freed_memory
 from learners.networks.policy import GraphEncoder, PolicyConfig
 from learners.training.config import TrainSpec
 from learners.training.worker import rollout_gradients, start_worker
@@ -183,6 +187,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--seconds", type=float, default=6.0, help="--perception: seconds per measurement"
     )
+    parser.add_argument(
+        "--retain-memory",
+        action="store_true",
+        help="keep freed memory in the process (learners.allocator) before timing",
+    )
     args = parser.parse_args(argv)
     if args.rollouts < 1 or args.rows < 0:
         parser.error(f"--rollouts {args.rollouts} / --rows {args.rows}: expected ≥ 1 and ≥ 0")
@@ -194,6 +203,8 @@ def main(argv: list[str] | None = None) -> None:
     if not chosen:
         names = "; ".join(case.name for case in cases())
         parser.error(f"--only {args.only!r} matches no case; the cases are: {names}")
+    if args.retain_memory and not retain_freed_memory():
+        print("--retain-memory: this C library has no glibc mallopt; timing as it is")
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
