@@ -1,10 +1,11 @@
 """Replay committed evaluations from the kept runs' weights and compare them with their JSON.
 
 Each evaluation in ``results/<figure>/runs/<variant>/seed_<s>/eval/<name>.json`` is
-played again as ``mjnav run`` played it (``mjnav.experiments.runner``: the batched grid
-evaluation, episode k on maze seed ``seed + k``, chunks of 256 episodes, the moves
-sampled from a torch generator seeded with the training seed, a shuffled channel drawn
-from ``numpy.random.default_rng([train seed, seed])``), from the policy the figure used
+played again as ``mjnav run`` played it when it was committed
+(``learners.evaluation.batch.evaluate_chunked``: the batched grid evaluation, episode k
+on maze seed ``seed + k``, chunks of 256 episodes, the moves sampled from a torch
+generator seeded with the training seed, a shuffled channel drawn from
+``numpy.random.default_rng([train seed, seed])``), from the policy the figure used
 (``policy.pt``, or ``checkpoint.pt`` where a run keeps it). The sampler's draws depend
 on which episodes share a chunk, so a replay of the first N episodes is exact only for
 N a multiple of 256 or N the whole evaluation.
@@ -33,7 +34,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from learners.evaluation.batch import evaluate_batch
+from learners.evaluation.batch import evaluate_chunked
 from learners.evaluation.evaluate import to_json
 from learners.training.weight_files import weights_in
 from mjnav.experiments.training import load_trained
@@ -84,7 +85,7 @@ def replay(path: Path, episodes: int | None) -> tuple[bool, str]:
     _, models = load_trained(weights)
     n = saved["episodes"] if episodes is None else min(episodes, saved["episodes"])
     train_seed = saved["train_seed"]
-    results = evaluate_batch(
+    results = evaluate_chunked(
         models,
         NavConfig.from_dict(saved["env"]),
         n,

@@ -7,6 +7,8 @@ discrete messages and the discrete keep/drop edge decisions be trained end to en
 Randomness: every sampler takes an optional ``torch.Generator``; with None it draws from
 torch's global RNG, which the training loop seeds in its one seeding block. Unlike
 ``torch.nn.functional.gumbel_softmax`` this makes a sample reproducible in isolation.
+A ``learners.networks.noise.RowNoise`` in its place draws each row from its own stream
+(the batched evaluation's one stream per episode).
 """
 
 from __future__ import annotations
@@ -14,15 +16,15 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from learners.networks.noise import Noise, uniform, uniform_like
+
 _TINY = 1e-10  # keeps log(u) and log(-log(u)) finite for u at the edges of [0, 1)
 _LOGIT_EPS = 1e-7  # the logistic noise is clamped to ±16 (u = 0 has probability 2^-24)
 
 
-def gumbel_noise(
-    shape: torch.Size | tuple[int, ...], like: Tensor, generator: torch.Generator | None
-) -> Tensor:
+def gumbel_noise(shape: torch.Size | tuple[int, ...], like: Tensor, generator: Noise) -> Tensor:
     """Standard Gumbel samples ``-log(-log(u))``, u ~ U[0, 1), dtype and device of ``like``."""
-    u = torch.rand(shape, generator=generator, dtype=like.dtype, device=like.device)
+    u = uniform(shape, generator, like.dtype, like.device)
     return -torch.log(-torch.log(u + _TINY) + _TINY)
 
 
@@ -33,9 +35,7 @@ def straight_through(soft: Tensor) -> Tensor:
     return hard - soft.detach() + soft
 
 
-def gumbel_softmax_st(
-    logits: Tensor, tau: float = 1.0, generator: torch.Generator | None = None
-) -> Tensor:
+def gumbel_softmax_st(logits: Tensor, tau: float = 1.0, generator: Noise = None) -> Tensor:
     """Hard straight-through Gumbel-softmax sample over the last axis of ``logits``.
 
     Forward: one-hot of argmax(logits + g), g ~ Gumbel, i.e. an exact sample of
@@ -47,9 +47,7 @@ def gumbel_softmax_st(
     return straight_through(torch.softmax(noisy / tau, dim=-1))
 
 
-def logistic_relaxation(
-    scores: Tensor, tau: float = 1.0, generator: torch.Generator | None = None
-) -> Tensor:
+def logistic_relaxation(scores: Tensor, tau: float = 1.0, generator: Noise = None) -> Tensor:
     """``sigmoid((scores + ℓ) / tau)``, ℓ ~ Logistic(0, 1): the relaxed keep-vs-drop sample.
 
     The difference of two Gumbels is Logistic(0, 1), so this is the Gumbel-softmax of
@@ -60,15 +58,13 @@ def logistic_relaxation(
         raise ValueError(f"tau={tau!r} is invalid: expected a positive temperature")
     # Drawn in the memory order of ``scores`` (an edge-major view stays edge-major, so
     # what follows needs no copy); for a contiguous tensor this is torch.rand's draw.
-    u = torch.empty_like(scores).uniform_(generator=generator)
+    u = uniform_like(scores, generator)
     logistic = torch.logit(u, _LOGIT_EPS)  # log(u / (1 - u)), u clamped off 0 and 1
     noisy = scores + logistic
     return torch.sigmoid(noisy if tau == 1.0 else noisy / tau)
 
 
-def binary_gumbel_st(
-    scores: Tensor, tau: float = 1.0, generator: torch.Generator | None = None
-) -> Tensor:
+def binary_gumbel_st(scores: Tensor, tau: float = 1.0, generator: Noise = None) -> Tensor:
     """Hard straight-through keep (1) / drop (0) decisions from keep-vs-drop scores.
 
     The same estimator as ``gumbel_softmax_st`` on the logits (score, 0): forward 1

@@ -48,6 +48,7 @@ from torch import Tensor, nn
 
 from learners.networks.abstractors import ABSTRACTORS, AbstractedGraph, make_abstractor
 from learners.networks.gumbel import bit_table, gumbel_softmax_st, straight_through, symbols_to_bits
+from learners.networks.noise import Noise, categorical
 from learners.networks.normalization import RunningNorm
 from learners.networks.observations import N_MOVES, ObservationBatch
 from learners.networks.random_masks import (
@@ -612,9 +613,10 @@ def make_policies(config: PolicyConfig) -> nn.ModuleList:
     return nn.ModuleList(AgentPolicy(config) for _ in range(config.n_agents))
 
 
-def sample_moves(logits: Tensor, generator: torch.Generator | None = None) -> Tensor:
-    """int64 (B,) moves drawn from softmax(logits) with ``generator``."""
-    return torch.multinomial(torch.softmax(logits.detach(), -1), 1, generator=generator).squeeze(-1)
+def sample_moves(logits: Tensor, generator: Noise = None) -> Tensor:
+    """int64 (B,) moves drawn from softmax(logits) with ``generator`` (a ``RowNoise``:
+    each row from its own stream)."""
+    return categorical(torch.softmax(logits.detach(), -1), generator)
 
 
 def relay(sent_bits: Sequence[Tensor], received: Tensor) -> list[Tensor]:

@@ -30,7 +30,8 @@ of the view, and the control would not be a mask of the MLP's size. Drawing the 
 number of nodes first, then the edges among them, matches both keep rates view by view
 (``tests/learners/networks/test_random_masks.py``).
 
-Randomness: every draw takes an explicit ``torch.Generator``.
+Randomness: every draw takes an explicit ``torch.Generator`` (or a
+``learners.networks.noise.RowNoise``: each view's draws from its row's stream).
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ import torch
 from torch import Tensor, nn
 
 from learners.networks.abstractors import AbstractedGraph, KeptEdges, edge_index
+from learners.networks.noise import Noise, uniform
 
 MASK_MODES = ("sampled", "all", "random")
 """Evaluation-time masks of a policy with an MLP abstractor: ``sampled`` (its own, as
@@ -60,12 +62,10 @@ MLP_NODE_KEEP = 0.50
 mean 24.4, so 0.50 kept (``nodes_removed_mean`` of the same probes)."""
 
 
-def draw_exactly(
-    candidate: Tensor, group: Tensor, count: Tensor, generator: torch.Generator | None
-) -> Tensor:
+def draw_exactly(candidate: Tensor, group: Tensor, count: Tensor, generator: Noise) -> Tensor:
     """bool (batch, E): ``count[b, g]`` entries of group g drawn uniformly from the
     ``candidate`` (batch, E) entries of row b (all of them when fewer); ``group`` (E,)."""
-    noise = torch.rand(candidate.shape, generator=generator)
+    noise = uniform(candidate.shape, generator)
     keys = torch.where(candidate, noise, noise + 2.0)  # candidates come first
     keep = torch.zeros_like(candidate)
     order = torch.argsort(group, stable=True)
@@ -114,7 +114,7 @@ def random_graph(h: Tensor, adjacency: Tensor, keep: Tensor, relations: int) -> 
 
 
 def matched_random_mask(
-    graph: AbstractedGraph, adjacency: Tensor, generator: torch.Generator | None
+    graph: AbstractedGraph, adjacency: Tensor, generator: Noise
 ) -> AbstractedGraph:
     """A random mask per view with the kept-edge count of every relation and the kept-node
     count of the MLP's ``graph`` (module docstring: nodes first, then edges).
@@ -130,7 +130,7 @@ def matched_random_mask(
     batch, n, relations = weight.shape[0], graph.nodes.shape[1], graph.edges.num_relations
     count = weight.new_zeros(batch, relations).index_add(1, edges.mixing_relation, weight)
     others = graph.node_mask.detach().sum(1) - 1.0  # kept nodes besides the agent
-    noise = torch.rand(batch, n, generator=generator)
+    noise = uniform((batch, n), generator)
     noise[:, n // 2] = 2.0  # the agent ranks last among the others
     rank = noise.argsort(1).argsort(1)
     drawn = rank < others.round().long()[:, None]
@@ -178,11 +178,11 @@ class RandomAbstractor(nn.Module):
         h: Tensor,
         adjacency: Tensor,
         features: Tensor,
-        generator: torch.Generator | None = None,
+        generator: Noise = None,
     ) -> AbstractedGraph:
         edges = edge_index(adjacency)
         batch, n = h.shape[0], h.shape[1]
-        drawn = torch.rand(batch, n, generator=generator) < self.node_keep
+        drawn = uniform((batch, n), generator) < self.node_keep
         drawn[:, n // 2] = True
         i, j = edges.mixing_node, edges.mixing_neighbour
         at_agent = (i == n // 2) | (j == n // 2)
@@ -192,7 +192,7 @@ class RandomAbstractor(nn.Module):
             torch.tensor(self.edge_keep / self.node_keep**2),
         )
         candidate = drawn.index_select(1, i) & drawn.index_select(1, j)
-        keep = candidate & (torch.rand(batch, len(i), generator=generator) < p)
+        keep = candidate & (uniform((batch, len(i)), generator) < p)
         graph = random_graph(h, adjacency, keep.to(h.dtype), self.num_relations)
         return AbstractedGraph(h, None, graph.node_mask, h.new_zeros(()), graph.edges)
 
@@ -227,7 +227,7 @@ class MaskControl(nn.Module):
         self.applicable = applicable
         self.relations = tuple(relations)
         self.mode = "sampled"
-        self.generator: torch.Generator | None = None
+        self.generator: Noise = None
 
     def forward(self, graph: AbstractedGraph, adjacency: Tensor) -> AbstractedGraph:
         if self.mode == "sampled":
@@ -253,7 +253,7 @@ def check_mask_mode(mode: str) -> None:
 def set_mask_mode(
     policies: nn.Module | Sequence[nn.Module],
     mode: str,
-    generator: torch.Generator | None = None,
+    generator: Noise = None,
 ) -> None:
     """Give every graph encoder of ``policies`` the evaluation-time mask ``mode``; a
     ``random`` mask draws from ``generator`` (torch's global generator when None)."""

@@ -126,13 +126,29 @@ class BatchGridWorld:
             raise ValueError(f"expected {self.num_envs} seeds, got {len(seeds)}")
         self._layout_rngs, self._channel_rngs = [], []
         for seed in seeds:
-            layout_seq, channel_seq = np.random.SeedSequence(seed).spawn(2)
-            self._layout_rngs.append(np.random.default_rng(layout_seq))
-            self._channel_rngs.append(np.random.default_rng(channel_seq))
+            layout_rng, channel_rng = _generators(seed)
+            self._layout_rngs.append(layout_rng)
+            self._channel_rngs.append(channel_rng)
         for b in range(self.num_envs):
             self._reset_copy(b)
         self._started = True
         return self._observe()
+
+    def reset_copies(self, copies: Sequence[int], seeds: Sequence[int]) -> BatchObs:
+        """Reset copy ``copies[k]`` with seed ``seeds[k]``, as ``reset`` seeds a copy (the
+        same episodes from there on), the other copies untouched; the observations of
+        ``copies``, in that order."""
+        if not self._started:
+            raise ValueError("reset_copies() called before reset()")
+        index = np.asarray(copies, dtype=np.int64)
+        if index.shape != (len(seeds),):
+            raise ValueError(f"expected one seed per copy, got {len(seeds)} for {index.shape}")
+        if len(index) and (index.min() < 0 or index.max() >= self.num_envs):
+            raise ValueError(f"copies must lie in 0..{self.num_envs - 1}, got {index.tolist()}")
+        for b, seed in zip(index.tolist(), seeds, strict=True):
+            self._layout_rngs[b], self._channel_rngs[b] = _generators(seed)
+            self._reset_copy(b)
+        return self._observe(index)
 
     def _reset_copy(self, b: int) -> None:
         cfg = self.config
@@ -249,3 +265,9 @@ class BatchGridWorld:
         messages = self.received[sel].copy() if cfg.has_channel else None
         position = self.positions[sel].astype(np.int16) if cfg.observe_position else None
         return BatchObs(tiles, messages, position)
+
+
+def _generators(seed: int | None) -> tuple[np.random.Generator, np.random.Generator]:
+    """A copy's layout and channel generators for ``seed`` (None: fresh entropy)."""
+    layout_seq, channel_seq = np.random.SeedSequence(seed).spawn(2)
+    return np.random.default_rng(layout_seq), np.random.default_rng(channel_seq)

@@ -98,3 +98,35 @@ def test_stack_observations_stacks_copies_and_agents_in_order():
     np.testing.assert_array_equal(batch.tiles[2, 0], per_copy[2]["robot_1"]["tiles"])
     with pytest.raises(ValueError, match="no 'tiles'"):
         stack_observations([{"robot_0": {"messages": np.zeros(3)}}], ["robot_0"])
+
+
+def test_a_copy_reset_to_a_seed_plays_that_seeds_episodes():
+    cfg = NavConfig(comm_bits=2, max_steps=15, size=9, bit_flip_prob=0.3)
+    world = BatchGridWorld(cfg, 3)
+    world.reset([1, 2, 3])
+    rng = np.random.default_rng(0)
+
+    def act(copies):
+        return rng.integers(0, 4, (copies, 2)), rng.integers(0, 2, (copies, 2, 2)).astype(np.uint8)
+
+    for _ in range(4):
+        world.step(*act(3))
+    before = world.positions[[0, 2]].copy()
+    fresh = world.reset_copies([1], [7])
+    alone = BatchGridWorld(cfg, 1)
+    first = alone.reset([7])
+    assert np.array_equal(fresh.tiles, first.tiles) and np.array_equal(
+        world.positions[[0, 2]], before
+    )
+    for _ in range(40):  # across the seed's own automatic resets
+        moves, bits = act(3)
+        out, ref = world.step(moves, bits), alone.step(moves[1:2], bits[1:2])
+        assert np.array_equal(out.obs.tiles[1], ref.obs.tiles[0])
+        assert np.array_equal(out.obs.messages[1], ref.obs.messages[0])
+        assert out.rewards[1].tolist() == ref.rewards[0].tolist()
+    with pytest.raises(ValueError, match="one seed per copy"):
+        world.reset_copies([0, 1], [5])
+    with pytest.raises(ValueError, match="0..2"):
+        world.reset_copies([3], [5])
+    with pytest.raises(ValueError, match="before reset"):
+        BatchGridWorld(cfg, 2).reset_copies([0], [1])

@@ -41,7 +41,7 @@ def test_greedy_batch_evaluation_equals_the_sequential_one(
         },
     )
     policies = make_policies(spec.policy).eval()
-    batched = evaluate_batch(policies, env_cfg, 12, seed=40, greedy=True, chunk=5)
+    batched = evaluate_batch(policies, env_cfg, 12, seed=40, greedy=True, batch=5)
     env = mjnav.parallel_env("grid", config=env_cfg)
     sequential = evaluate(
         env, PolicyAgent(policies, env.possible_agents, env_cfg.size, True), 12, seed=40

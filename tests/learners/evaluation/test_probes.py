@@ -57,13 +57,21 @@ def test_a_step_record_names_each_copys_episode_by_its_maze_seed():
         6,
         seed=3,
         generator=torch.Generator().manual_seed(0),
-        chunk=4,
+        batch=4,
         recorder=steps.append,
     )
-    first = [s for s in steps if (s.steps == 0).all()]  # each chunk's first step
-    assert [s.episodes.tolist() for s in first] == [[3, 4, 5, 6], [7, 8]]
-    for s in steps:  # the live copies' rows of their chunk, in order
-        assert s.episodes.tolist() == (s.live + (3 if s.episodes[0] < 7 else 7)).tolist()
+    assert steps[0].episodes.tolist() == [3, 4, 5, 6] and steps[0].live.tolist() == [0, 1, 2, 3]
+    # Every episode is recorded from its first step to its last, one step a record, in
+    # one copy; episodes 7 and 8 start in the first copies to be done.
+    seen: dict[int, list[tuple[int, int]]] = {}
+    for s in steps:
+        assert len(set(s.episodes.tolist())) == len(s.episodes)
+        for copy, episode, step in zip(s.live, s.episodes, s.steps, strict=True):
+            seen.setdefault(int(episode), []).append((int(copy), int(step)))
+    assert sorted(seen) == list(range(3, 9))
+    for records in seen.values():
+        assert [step for _, step in records] == list(range(len(records)))
+        assert len({copy for copy, _ in records}) == 1
 
 
 def test_zeroed_messages_reach_the_policy_as_zeros_and_change_what_it_does():
@@ -109,7 +117,7 @@ def test_a_copy_playing_alone_reads_another_episodes_messages():
     shuffle = ChannelIntervention("shuffle", np.random.default_rng(0))
     # Nothing kept yet: the all-zero bits of an episode's first step.
     assert not shuffle(_obs(1, start=9), np.array([7]), np.array([4])).messages.any()
-    # An earlier chunk's episodes 0-2 at steps 1 and 2 (their bits 10-12, then 20-22).
+    # Episodes 0-2 at steps 1 and 2 earlier in the evaluation (their bits 10-12, then 20-22).
     shuffle(_obs(3, start=10), np.arange(3), np.full(3, 1))
     shuffle(_obs(3, start=20), np.arange(3), np.full(3, 2))
 
@@ -134,7 +142,7 @@ def test_a_copy_playing_alone_reads_another_episodes_messages():
 
 
 def test_a_shuffle_of_one_episode_at_a_time_is_not_a_zeroing():
-    # With chunk=1 every episode plays alone; from the second on it reads earlier ones'.
+    # With batch=1 every episode plays alone; from the second on it reads earlier ones'.
     models, _ = policies()
     steps = []
     evaluate_batch(
@@ -143,7 +151,7 @@ def test_a_shuffle_of_one_episode_at_a_time_is_not_a_zeroing():
         4,
         seed=3,
         generator=torch.Generator().manual_seed(0),
-        chunk=1,
+        batch=1,
         channel="shuffle",
         rng=np.random.default_rng(0),
         recorder=steps.append,
