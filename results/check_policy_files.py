@@ -1,7 +1,9 @@
 """Replay committed evaluations from the kept runs' weights and compare them with their JSON.
 
 Each evaluation in ``results/<figure>/runs/<variant>/seed_<s>/eval/<name>.json`` is
-played again as ``mjnav run`` played it when it was committed
+played again as ``mjnav run`` played it when it was committed: with the full batch
+(``learners.evaluation.batch.evaluate_batch``, each episode on its own stream) where its
+JSON says ``"schedule": "full_batch"``, else as before the full batch
 (``learners.evaluation.batch.evaluate_chunked``: the batched grid evaluation, episode k
 on maze seed ``seed + k``, chunks of 256 episodes, the moves sampled from a torch
 generator seeded with the training seed, a shuffled channel drawn from
@@ -34,9 +36,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from learners.evaluation.batch import evaluate_chunked
+from learners.evaluation.batch import evaluate_batch, evaluate_chunked
 from learners.evaluation.evaluate import to_json
 from learners.training.weight_files import weights_in
+from mjnav.experiments.runner import mask_seed
 from mjnav.experiments.training import load_trained
 from mjnav.world.config import NavConfig
 
@@ -85,17 +88,20 @@ def replay(path: Path, episodes: int | None) -> tuple[bool, str]:
     _, models = load_trained(weights)
     n = saved["episodes"] if episodes is None else min(episodes, saved["episodes"])
     train_seed = saved["train_seed"]
-    results = evaluate_chunked(
-        models,
-        NavConfig.from_dict(saved["env"]),
-        n,
-        seed=saved["seed"],
-        greedy=saved["greedy"],
-        generator=torch.Generator().manual_seed(train_seed),
-        chunk=CHUNK,
-        channel=saved["channel"],
-        rng=np.random.default_rng([train_seed, saved["seed"]]),
-    )
+    common = {
+        "seed": saved["seed"],
+        "greedy": saved["greedy"],
+        "generator": torch.Generator().manual_seed(train_seed),
+        "channel": saved["channel"],
+        "rng": np.random.default_rng([train_seed, saved["seed"]]),
+    }
+    env = NavConfig.from_dict(saved["env"])
+    if saved.get("schedule") == "full_batch":  # every episode on its own stream
+        mask = saved.get("mask", "sampled")
+        generator = torch.Generator().manual_seed(mask_seed(train_seed, saved["seed"]))
+        results = evaluate_batch(models, env, n, mask=mask, mask_generator=generator, **common)
+    else:  # evaluations made before the full batch: chunks of 256 sharing a sampler
+        results = evaluate_chunked(models, env, n, chunk=CHUNK, **common)
     again = to_json(results, {})["metrics"]
     if n == saved["episodes"]:
         same = again == saved["metrics"]

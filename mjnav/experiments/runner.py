@@ -415,6 +415,8 @@ def _evaluate(
         "greedy": spec.greedy,
         "channel": spec.channel,
         "mask": spec.mask,
+        # how the episodes were played, for replays (results/check_policy_files.py)
+        "schedule": "full_batch" if spec.backend == "grid" and spec.batched else "envs",
         "kept": rates.summary(),
         "env": as_dict(env_cfg),
         "physics": dict(spec.physics),

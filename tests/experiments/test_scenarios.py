@@ -139,7 +139,9 @@ def test_eval_reproduces_the_runs_evaluation_and_takes_a_folder_of_runs(tiny_run
         == 0
     )
     again = json.loads((tmp_path / "e.json").read_text())["metrics"]
-    assert again == json.loads((seed / "eval" / "grid.json").read_text())["metrics"]
+    saved = json.loads((seed / "eval" / "grid.json").read_text())
+    assert again == saved["metrics"]
+    assert saved["schedule"] == "full_batch"  # how a replay must play it
     capsys.readouterr()
     # the scenario's folder: every run in it (not the baselines' folders, which hold none)
     assert main(["eval", "--run", str(out), "--episodes", "2"]) == 0
