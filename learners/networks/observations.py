@@ -11,6 +11,7 @@ arrays with a leading batch axis, or a list of single dicts, and always returns 
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -41,6 +42,11 @@ class ObservationBatch:
 
     def __len__(self) -> int:
         return self.features.shape[0]
+
+    def rows(self, index: slice) -> ObservationBatch:
+        """The observations of the rows in ``index`` (views, no copies)."""
+        values = (getattr(self, f.name) for f in dataclasses.fields(self))
+        return ObservationBatch(*(None if v is None else v[index] for v in values))
 
 
 def _stack(observations: Sequence[Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:

@@ -493,6 +493,21 @@ class AgentPolicy(nn.Module):
             generator: drives the abstractor's and the message's Gumbel noise.
         """
         readout, abstraction_loss = self.perception(obs.features, generator)
+        return self.decide(obs, readout, abstraction_loss, hidden, messages, generator)
+
+    def decide(
+        self,
+        obs: ObservationBatch,
+        readout: Tensor,
+        abstraction_loss: Tensor,
+        hidden: Tensor | None = None,
+        messages: Tensor | None = None,
+        generator: torch.Generator | None = None,
+    ) -> PolicyOutput:
+        """The step after perception: ``forward`` is ``decide`` of ``perception``'s
+        ``(readout, abstraction_loss)`` for ``obs.features``. Split so that a replay can
+        run the perception of many steps as one batch (it reads no recurrent state and
+        no message) and then decide step by step (``learners.training.ppo``)."""
         x = self._inputs(obs, messages, readout)
         if self.input_norm is not None:
             x = self.input_norm(x)

@@ -57,8 +57,20 @@ def team_step(
     if obs.messages is not None and sent_bits is not None:
         received = torch.from_numpy(obs.messages).float().transpose(0, 1)  # (N, B, N-1, bits)
         relayed = list(relay(sent_bits, received))
+    batches = team_inputs(len(policies), obs, size, arrived, last_moves)
+    return team_decide(policies, batches, hidden, relayed, generator)
+
+
+def team_inputs(
+    n_agents: int,
+    obs: BatchObs,
+    size: tuple[int, int],
+    arrived: np.ndarray | None = None,
+    last_moves: np.ndarray | None = None,
+) -> list[ObservationBatch]:
+    """Every agent's ``ObservationBatch`` of ``obs`` (arguments as ``team_step``'s)."""
     batches = []
-    for i in range(len(policies)):
+    for i in range(n_agents):
         agent_obs: dict[str, np.ndarray] = {"tiles": obs.tiles[:, i]}
         if obs.messages is not None:
             agent_obs["messages"] = obs.messages[:, i]
@@ -69,15 +81,50 @@ def team_step(
         if last_moves is not None:
             agent_obs["last_move"] = last_moves[:, i]
         batch = observation_tensors(agent_obs, size)
-        agent = torch.zeros(len(batch), len(policies))
+        agent = torch.zeros(len(batch), n_agents)
         agent[:, i] = 1.0
         batches.append(dataclasses.replace(batch, agent=agent))
+    return batches
+
+
+Perceived = tuple[Tensor, Tensor]
+"""One agent's perception of a batch: readout (B, F) and abstraction loss (scalar)."""
+
+
+def team_decide(
+    policies: Sequence[AgentPolicy] | nn.ModuleList,
+    batches: list[ObservationBatch],
+    hidden: Sequence[Tensor | None],
+    relayed: Sequence[Tensor | None],
+    generator: torch.Generator | None = None,
+    perceived: Sequence[Perceived] | None = None,
+) -> list[PolicyOutput]:
+    """Every agent's output for its batch, the received messages already relayed.
+
+    ``perceived`` (per agent, for the same rows): the perception already computed, e.g.
+    for many steps at once (``AgentPolicy.decide``); None computes it here."""
     if len(policies) > 1 and all(p is policies[0] for p in policies):
-        return _shared_step(policies[0], batches, hidden, relayed, generator)
+        return _shared_step(policies[0], batches, hidden, relayed, generator, perceived)
+    if perceived is None:
+        return [
+            policy(batch, hidden[i], messages=relayed[i], generator=generator)
+            for i, (policy, batch) in enumerate(zip(policies, batches, strict=True))
+        ]
     return [
-        policy(batch, hidden[i], messages=relayed[i], generator=generator)
+        policy.decide(batch, *perceived[i], hidden[i], messages=relayed[i], generator=generator)
         for i, (policy, batch) in enumerate(zip(policies, batches, strict=True))
     ]
+
+
+def shared_perception(
+    policies: Sequence[AgentPolicy] | nn.ModuleList, batches: list[ObservationBatch]
+) -> list[Perceived]:
+    """Every agent's perception of its batch; a shared policy sees the team as one batch
+    (one abstraction loss for the team, as in ``team_step``)."""
+    if len(policies) > 1 and all(p is policies[0] for p in policies):
+        readout, loss = policies[0].perception(torch.cat([b.features for b in batches]))
+        return [(part, loss) for part in readout.chunk(len(batches))]
+    return [policy.perception(b.features) for policy, b in zip(policies, batches, strict=True)]
 
 
 def _cat(parts: Sequence[Tensor | None]) -> Tensor | None:
@@ -90,6 +137,7 @@ def _shared_step(
     hidden: Sequence[Tensor | None],
     relayed: Sequence[Tensor | None],
     generator: torch.Generator | None,
+    perceived: Sequence[Perceived] | None = None,
 ) -> list[PolicyOutput]:
     """One forward of a shared policy over the whole team (agent-major), split per agent."""
     n, size = len(batches), len(batches[0])
@@ -100,7 +148,13 @@ def _shared_step(
         hidden = [policy.initial_state(size) if h is None else h for h in hidden]
     if any(m is None for m in relayed) and not all(m is None for m in relayed):
         raise ValueError("relayed messages must be given for every agent or for none")
-    out = policy(team, _cat(hidden), messages=_cat(relayed), generator=generator)
+    if perceived is None:
+        out = policy(team, _cat(hidden), messages=_cat(relayed), generator=generator)
+    else:
+        readout = torch.cat([p[0] for p in perceived])
+        out = policy.decide(
+            team, readout, perceived[0][1], _cat(hidden), _cat(relayed), generator=generator
+        )
     split = {f.name: getattr(out, f.name) for f in dataclasses.fields(PolicyOutput)}
     per_agent = {
         k: v.chunk(n) if isinstance(v, Tensor) and v.dim() > 0 else [v] * n

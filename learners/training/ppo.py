@@ -28,8 +28,8 @@ import torch
 from torch import Tensor, nn
 
 from learners.networks.normalization import frozen_statistics
-from learners.networks.policy import PolicyOutput
-from learners.networks.team import TeamCarry
+from learners.networks.policy import PolicyOutput, relay
+from learners.networks.team import TeamCarry, shared_perception, team_decide, team_inputs
 from learners.training.config import TrainSpec, abstraction_weight, entropy_weight
 from learners.training.returns import masked_mean
 from learners.training.rollout import (
@@ -41,23 +41,52 @@ from learners.training.rollout import (
     scale_advantages,
     values_of,
 )
-from mjnav.envs.batch import BatchGridWorld
+from mjnav.envs.batch import BatchGridWorld, BatchObs
 
 
 def replay(
     policies: nn.ModuleList, rollout: Rollout, copies: np.ndarray, size: tuple[int, int]
 ) -> list[list[PolicyOutput]]:
-    """The team's outputs (with gradients) at every step of ``rollout``, for ``copies``."""
+    """The team's outputs (with gradients) at every step of ``rollout``, for ``copies``.
+
+    The perception of every step runs as one batch (T·copies views an agent; it reads
+    no recurrent state and no message), then the team decides step by step through the
+    recorded observations, as it acted: the same values as ``team.act`` at every step.
+    """
+    steps_obs = [obs.take(copies) for obs in rollout.observations]
+    count = len(copies)
+    whole = BatchObs(
+        np.concatenate([o.tiles for o in steps_obs]),
+        None if steps_obs[0].messages is None else np.concatenate([o.messages for o in steps_obs]),
+        None if steps_obs[0].position is None else np.concatenate([o.position for o in steps_obs]),
+    )
+    batches = team_inputs(
+        len(policies),
+        whole,
+        size,
+        np.concatenate([~active[copies] for active in rollout.active]),
+        np.concatenate([moves[copies] for moves in rollout.last_moves]),
+    )
+    perceived = shared_perception(policies, batches)
     start = TeamCarry(
         list(rollout.start_hidden), rollout.start_sent, ~rollout.active[0], rollout.last_moves[0]
     )
     team = start.take(torch.from_numpy(copies))
     steps = []
-    for t, obs in enumerate(rollout.observations):
-        # Who had arrived and the last moves as recorded; the recurrent state and the
-        # sent bits are the replay's own, with their gradients.
-        team.arrived, team.last_moves = ~rollout.active[t][copies], rollout.last_moves[t][copies]
-        outputs = team.act(policies, obs.take(copies), size)
+    for t, obs in enumerate(steps_obs):
+        rows = slice(t * count, (t + 1) * count)
+        # The recurrent state and the sent bits are the replay's own, with their gradients.
+        relayed: list[Tensor | None] = [None] * len(policies)
+        if obs.messages is not None and team.sent is not None:
+            received = torch.from_numpy(obs.messages).float().transpose(0, 1)
+            relayed = list(relay(team.sent, received))
+        outputs = team_decide(
+            policies,
+            [batch.rows(rows) for batch in batches],
+            team.hidden,
+            relayed,
+            perceived=[(readout[rows], loss) for readout, loss in perceived],
+        )
         team.remember(outputs, rollout.terminated[t][copies] | rollout.truncated[t][copies])
         steps.append(outputs)
     return steps
