@@ -21,6 +21,7 @@ each message policy's surrogate uses the log-probability of the symbol it sent.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 
 import numpy as np
@@ -28,8 +29,15 @@ import torch
 from torch import Tensor, nn
 
 from learners.networks.normalization import frozen_statistics
+from learners.networks.observations import ObservationBatch
 from learners.networks.policy import PolicyOutput, relay
-from learners.networks.team import TeamCarry, shared_perception, team_decide, team_inputs
+from learners.networks.team import (
+    Perceived,
+    TeamCarry,
+    shared_perception,
+    team_decide,
+    team_inputs,
+)
 from learners.training.config import TrainSpec, abstraction_weight, entropy_weight
 from learners.training.returns import masked_mean
 from learners.training.rollout import (
@@ -39,22 +47,31 @@ from learners.training.rollout import (
     collect,
     rollout_advantages,
     scale_advantages,
+    time_major,
     values_of,
+    values_of_steps,
 )
 from mjnav.envs.batch import BatchGridWorld, BatchObs
 
 
 def replay(
     policies: nn.ModuleList, rollout: Rollout, copies: np.ndarray, size: tuple[int, int]
-) -> list[list[PolicyOutput]]:
-    """The team's outputs (with gradients) at every step of ``rollout``, for ``copies``.
+) -> list[PolicyOutput]:
+    """Every agent's outputs (with gradients) over ``rollout`` for ``copies``, time-major:
+    each field (T, len(copies), ...), the abstraction loss a scalar.
 
     The perception of every step runs as one batch (T·copies views an agent; it reads
-    no recurrent state and no message), then the team decides step by step through the
-    recorded observations, as it acted: the same values as ``team.act`` at every step.
+    no recurrent state and no message). A recurrent team then decides step by step
+    through the recorded observations, as it acted. A feed-forward team decides for
+    every step at once: what each receiver read is known from the recording, so one
+    pass gives every sender's straight-through bits and a second pass relays those of
+    step t − 1 to the receivers at step t (``relay``). Both give the values of
+    ``team.act`` at every step; the feed-forward path cuts the gradient through the
+    channel after one hop (a receiver's loss reaches the sender's message head at the
+    step before, not, through the bits that sender had received, the steps before it).
     """
     steps_obs = [obs.take(copies) for obs in rollout.observations]
-    count = len(copies)
+    horizon = len(steps_obs)
     whole = BatchObs(
         np.concatenate([o.tiles for o in steps_obs]),
         None if steps_obs[0].messages is None else np.concatenate([o.messages for o in steps_obs]),
@@ -70,8 +87,51 @@ def replay(
     perceived = shared_perception(policies, batches)
     start = TeamCarry(
         list(rollout.start_hidden), rollout.start_sent, ~rollout.active[0], rollout.last_moves[0]
+    ).take(torch.from_numpy(copies))
+    ended = np.stack(
+        [rollout.terminated[t][copies] | rollout.truncated[t][copies] for t in range(horizon)]
     )
-    team = start.take(torch.from_numpy(copies))
+    if all(p.config.core == "none" for p in policies):
+        outputs = _decide_at_once(policies, batches, perceived, whole, start, ended)
+        return [_time_major(o, horizon) for o in outputs]
+    return _decide_step_by_step(policies, batches, perceived, steps_obs, start, ended)
+
+
+def _decide_at_once(
+    policies: nn.ModuleList,
+    batches: list[ObservationBatch],
+    perceived: list[Perceived],
+    whole: BatchObs,
+    start: TeamCarry,
+    ended: np.ndarray,
+) -> list[PolicyOutput]:
+    """A feed-forward team's outputs for all T·b rows (time-major), see ``replay``."""
+    hidden = [None] * len(policies)
+    first = team_decide(policies, batches, hidden, [None] * len(policies), perceived=perceived)
+    if whole.messages is None or first[0].message_bits is None:
+        return first
+    count = len(start.arrived)
+    alive = torch.from_numpy(~ended[:-1].reshape(-1)).float()[:, None]  # rows of steps 0..T-2
+    sent = []
+    for i, out in enumerate(first):
+        # before the run's first step nothing was sent: zeros relay the env's all-zero
+        # messages as they are, with no sender to reach
+        before = torch.zeros_like(out.message_bits[:count]) if start.sent is None else start.sent[i]
+        sent.append(torch.cat([before, out.message_bits[:-count] * alive]))
+    received = torch.from_numpy(whole.messages).float().transpose(0, 1)  # (N, T·b, N-1, bits)
+    return team_decide(policies, batches, hidden, relay(sent, received), perceived=perceived)
+
+
+def _decide_step_by_step(
+    policies: nn.ModuleList,
+    batches: list[ObservationBatch],
+    perceived: list[Perceived],
+    steps_obs: list[BatchObs],
+    team: TeamCarry,
+    ended: np.ndarray,
+) -> list[PolicyOutput]:
+    """A recurrent team's outputs, deciding one step at a time (time-major)."""
+    count = len(team.arrived)
     steps = []
     for t, obs in enumerate(steps_obs):
         rows = slice(t * count, (t + 1) * count)
@@ -87,9 +147,20 @@ def replay(
             relayed,
             perceived=[(readout[rows], loss) for readout, loss in perceived],
         )
-        team.remember(outputs, rollout.terminated[t][copies] | rollout.truncated[t][copies])
+        team.remember(outputs, ended[t])
         steps.append(outputs)
-    return steps
+    return [time_major([step[i] for step in steps]) for i in range(len(policies))]
+
+
+def _time_major(out: PolicyOutput, horizon: int) -> PolicyOutput:
+    """(T·b, ...) rows → (T, b, ...) for every tensor field but the scalar loss."""
+    return PolicyOutput(
+        **{
+            f.name: v if v is None or v.dim() == 0 else v.unflatten(0, (horizon, -1))
+            for f in dataclasses.fields(PolicyOutput)
+            for v in [getattr(out, f.name)]
+        }
+    )
 
 
 def clipped_surrogate(
@@ -128,17 +199,15 @@ def minibatch_loss(
     cfg = spec.a3c
     if entropy_coef is None:
         entropy_coef = cfg.entropy_coef
-    steps = replay(policies, rollout, copies, spec.env.size)
-    values = torch.stack([values_of(outputs) for outputs in steps])  # (T, b, N, 2)
+    outputs = replay(policies, rollout, copies, spec.env.size)
+    values = torch.stack([values_of_steps(o) for o in outputs], 2)  # (T, b, N, 2)
     adv, returns = targets["weights"][:, copies], targets["returns"][:, copies]
     active = targets["active"][:, copies]
     total, info = torch.zeros(()), {}
-    for i in range(len(policies)):
-        mine = [outputs[i] for outputs in steps]
+    for i, mine in enumerate(outputs):
         weights = adv[..., i, 0]
-        logits = torch.stack([o.move_logits for o in mine])
         policy, entropy = clipped_surrogate(
-            logits,
+            mine.move_logits,
             targets["moves"][:, copies, i],
             targets["move_logp"][:, copies, i],
             weights,
@@ -146,7 +215,7 @@ def minibatch_loss(
             active[..., i],
         )
         value = 0.5 * (returns[..., i, 0] - values[..., i, 0]).square().mean()
-        abstraction = torch.stack([o.abstraction_loss for o in mine]).mean()
+        abstraction = mine.abstraction_loss.mean()
         loss = policy + cfg.value_coef * value - entropy_coef * entropy
         loss = loss + abstraction_coef * abstraction
         info |= {
@@ -155,11 +224,10 @@ def minibatch_loss(
             f"agent{i}_entropy": entropy.item(),
             f"agent{i}_abstraction": abstraction.item(),
         }
-        if mine[0].message_logits is not None:
+        if mine.message_logits is not None:
             weights = adv[..., i, 1]
-            logits = torch.stack([o.message_logits for o in mine])
             m_policy, m_entropy = clipped_surrogate(
-                logits,
+                mine.message_logits,
                 targets["symbols"][:, copies, i],
                 targets["symbol_logp"][:, copies, i],
                 weights,

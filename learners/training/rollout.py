@@ -7,6 +7,7 @@ Shared by the A3C loss (``learners.training.worker.rollout_loss``) and PPO's
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -206,23 +207,38 @@ def scale_advantages(adv: Tensor, active: Tensor, state: WorkerState, how: str) 
     return out
 
 
+def time_major(steps: list[PolicyOutput]) -> PolicyOutput:
+    """One agent's per-step outputs as one output, every tensor field stacked over the
+    steps: (T, B, ...), the abstraction loss (T,)."""
+    fields = {}
+    for f in dataclasses.fields(PolicyOutput):
+        values = [getattr(o, f.name) for o in steps]
+        fields[f.name] = None if values[0] is None else torch.stack(values)
+    return PolicyOutput(**fields)
+
+
+def values_of_steps(out: PolicyOutput) -> Tensor:
+    """(..., 2) one agent's move and message values (the move value twice without one)."""
+    message = out.move_value if out.message_value is None else out.message_value
+    return torch.stack([out.move_value, message], -1)
+
+
 def channel_bonuses(
-    cfg: A3CConfig, steps: list[PolicyOutput], active: Tensor, info: dict[str, float], prefix: str
+    cfg: A3CConfig, steps: PolicyOutput, active: Tensor, info: dict[str, float], prefix: str
 ) -> Tensor:
     """The weighted signalling and listening bonuses of one agent's steps (0 when both
     weights are 0), each logged in ``info`` under ``prefix``; shared with PPO's loss.
     A policy with a message head but nobody to hear it (one agent) has no listening
-    policies (``AgentPolicy.listening_moves``): its listening bonus is 0."""
+    policies (``AgentPolicy.listening_moves``): its listening bonus is 0. ``steps`` is
+    the agent's outputs over the rollout, time-major (``time_major``)."""
     total = torch.zeros(())
     if cfg.signalling_coef > 0:
-        signalling = signalling_bonus(stack(steps, "message_logits"))
+        signalling = signalling_bonus(steps.message_logits)
         total = total + cfg.signalling_coef * signalling
         info[f"{prefix}signalling"] = signalling.item()
-    if cfg.listening_coef > 0 and steps[0].listening_move_logits is not None:
+    if cfg.listening_coef > 0 and steps.listening_move_logits is not None:
         listening = listening_bonus(
-            stack(steps, "listening_move_logits"),
-            stack(steps, "counterfactual_move_logits"),
-            active,
+            steps.listening_move_logits, steps.counterfactual_move_logits, active
         )
         total = total + cfg.listening_coef * listening
         info[f"{prefix}listening"] = listening.item()

@@ -62,6 +62,7 @@ from learners.training.rollout import (
     rollout_advantages,
     scale_advantages,
     stack,
+    time_major,
     values_of,
 )
 from learners.training.shared_adam import SharedAdam
@@ -116,7 +117,9 @@ def rollout_loss(
             )
             loss = loss + message.total(cfg.value_coef, cfg.message_entropy_coef)
             info[f"agent{i}_message_entropy"] = message.entropy.item()
-            loss = loss - channel_bonuses(cfg, steps, active[..., i], info, f"agent{i}_")
+            loss = loss - channel_bonuses(
+                cfg, time_major(steps), active[..., i], info, f"agent{i}_"
+            )
         total = total + loss
     info["total"] = total.item()
     info["entropy_coef"] = entropy  # the schedules' values, for TensorBoard

@@ -9,14 +9,14 @@ import torch
 from learners.networks.team import TeamCarry
 from learners.training import ppo
 from learners.training.config import TrainSpec
-from learners.training.rollout import collect, values_of
+from learners.training.rollout import collect, time_major, values_of
 from learners.training.worker import start_worker
 from mjnav.world.config import NavConfig
 
 
 def stepwise_replay(policies, rollout, copies, size):
     """The reference: the team stepped through the recorded observations one step at a
-    time, perception included (what ``ppo.replay`` did before it batched the perception)."""
+    time, perception included, each agent's outputs stacked time-major as ``ppo.replay``'s."""
     start = TeamCarry(
         list(rollout.start_hidden), rollout.start_sent, ~rollout.active[0], rollout.last_moves[0]
     )
@@ -27,7 +27,7 @@ def stepwise_replay(policies, rollout, copies, size):
         outputs = team.act(policies, obs.take(copies), size)
         team.remember(outputs, rollout.terminated[t][copies] | rollout.truncated[t][copies])
         steps.append(outputs)
-    return steps
+    return [time_major([step[i] for step in steps]) for i in range(len(policies))]
 
 
 def small_spec(core: str, bits: int, shared: bool) -> TrainSpec:
@@ -76,25 +76,33 @@ def test_the_batched_replay_gives_the_stepwise_outputs_loss_and_gradients(
         loss, info = ppo.minibatch_loss(local, rollout, copies, targets, spec, 0.0)
         local.zero_grad(set_to_none=True)
         loss.backward()
-        grads = [p.grad.clone() for p in local.parameters() if p.grad is not None]
+        grads = {n: p.grad.clone() for n, p in local.named_parameters() if p.grad is not None}
         return loss, grads
 
-    batched_steps = ppo.replay(local, rollout, copies, spec.env.size)
-    stepwise_steps = stepwise_replay(local, rollout, copies, spec.env.size)
-    for batched, stepwise in zip(batched_steps, stepwise_steps, strict=True):
-        for mine, theirs in zip(batched, stepwise, strict=True):
-            torch.testing.assert_close(mine.move_logits, theirs.move_logits)
-            torch.testing.assert_close(mine.move_value, theirs.move_value)
-            if core == "gru":
-                torch.testing.assert_close(mine.hidden, theirs.hidden)
-            if bits:
-                torch.testing.assert_close(mine.message_logits, theirs.message_logits)
+    batched = ppo.replay(local, rollout, copies, spec.env.size)
+    stepwise = stepwise_replay(local, rollout, copies, spec.env.size)
+    for mine, theirs in zip(batched, stepwise, strict=True):
+        assert mine.move_logits.shape == (spec.a3c.t_max, len(copies), 4)
+        torch.testing.assert_close(mine.move_logits, theirs.move_logits)
+        torch.testing.assert_close(mine.move_value, theirs.move_value)
+        torch.testing.assert_close(mine.abstraction_loss.mean(), theirs.abstraction_loss.mean())
+        if core == "gru":
+            torch.testing.assert_close(mine.hidden, theirs.hidden)
+        if bits:
+            torch.testing.assert_close(mine.message_logits, theirs.message_logits)
     batched_loss, batched_grads = run(ppo.replay)
     stepwise_loss, stepwise_grads = run(stepwise_replay)
     torch.testing.assert_close(batched_loss, stepwise_loss)
-    assert len(batched_grads) == len(stepwise_grads) > 0
-    for mine, theirs in zip(batched_grads, stepwise_grads, strict=True):
-        torch.testing.assert_close(mine, theirs, rtol=1e-4, atol=1e-6)
+    assert batched_grads.keys() == stepwise_grads.keys()
+    # A feed-forward team with a channel draws its message noise in another order and
+    # cuts the channel's gradient after one hop: there only the move network (which no
+    # message depends on) must match; everywhere else every gradient.
+    compared = [
+        name for name in batched_grads if core == "gru" or bits == 0 or ".trunks.0." in f".{name}"
+    ]
+    assert compared
+    for name in compared:
+        torch.testing.assert_close(batched_grads[name], stepwise_grads[name], rtol=1e-4, atol=1e-6)
 
 
 def test_a_replay_with_another_policy_gives_other_outputs():
@@ -107,7 +115,7 @@ def test_a_replay_with_another_policy_gives_other_outputs():
         for p in local.parameters():
             p.add_(0.5)
     after = ppo.replay(local, rollout, copies, spec.env.size)
-    assert not torch.allclose(before[0][0].move_logits, after[0][0].move_logits)
+    assert not torch.allclose(before[0].move_logits, after[0].move_logits)
 
 
 def test_the_targets_are_the_stepwise_gae_of_the_team_reward():
