@@ -2,11 +2,17 @@
 
 With ``algorithm = "ppo"`` a worker collects its ``t_max``-step rollout without a graph,
 computes GAE once, then makes ``epochs`` passes over it in ``minibatches`` groups of env
-copies, each pass replaying the team through the recorded observations (recurrent
-state from the rollout's start, reset where episodes ended) and optimising the clipped
-surrogate. Every minibatch's gradient goes to the shared Adam like an A3C update, so
-the process layout, the supervisor, checkpoints, evaluation and the Ray path are the
-trainer's; only the update rule differs.
+copies, optimising the clipped surrogate. Every minibatch's gradient goes to the shared
+Adam like an A3C update, so the process layout, the supervisor, checkpoints and
+evaluation are the trainer's; only the update rule differs (the Ray trainer runs A3C
+only).
+
+Each minibatch is one batched replay (``replay``), not a step-by-step one: the
+perception of all its T·copies views runs as one forward pass, and a feed-forward team
+decides for all its steps at once as well (a recurrent one steps through time on the
+batched perception, its state from the rollout's start, reset where episodes ended).
+The outputs are those of the team acting step by step (tested against that
+reference, values and gradients).
 
 Why it is here: A3C's one gradient step per sample needed ~250k decision steps before
 a flat MLP policy left random level on 9×9 mazes; reusing each rollout for several

@@ -1,7 +1,8 @@
-"""Training throughput: agent-steps/s of the whole A3C loop beside env-only and forward-only.
+"""Training throughput: agent-steps/s of the whole training loop beside env-only and forward-only.
 
 For each policy (the paper's 8-layer R-GCN with no / MLP / RGAE abstraction, with 0 and
-6 message bits, and the quickstart's policy) one run of ``learners.training.a3c.train`` on the
+6 message bits, the flat encoder, and the quickstart's policy, under A3C; four of them
+under PPO too) one run of ``learners.training.a3c.train`` on the
 paper's setting (15×15, density 0.15, 2 agents, 7×7 view, 1024 steps; quickstart: its
 own 9×9 setting) with every worker: acting, learning and the parent's bookkeeping. The
 rate is taken from the moment every worker has reported once to the last update, so
@@ -37,6 +38,9 @@ from mjnav.world.config import NavConfig
 from mjnav.world.maze import N_MOVES
 
 PAPER_ENV = {"size": 15, "density": 0.15, "n_agents": 2, "view": 7, "max_steps": 1024}
+#: The PPO rows' update (``learners.training.ppo``): 64 copies × 32 steps, 4 epochs of 4
+#: minibatches.
+PPO_TRAIN = {"algorithm": "ppo", "epochs": 4, "minibatches": 4, "t_max": 32, "envs_per_worker": 64}
 
 
 @dataclass(frozen=True)
@@ -63,9 +67,17 @@ def cases() -> list[Case]:
                     dict(paper.train),
                 )
             )
+    flat = {**paper.policy, "encoder": "flat", "abstractor": "none"}
+    out.append(
+        Case("paper flat encoder, 6 bits", {**PAPER_ENV, "comm_bits": 6}, flat, dict(paper.train))
+    )
     out.append(
         Case("quickstart policy (9×9)", dict(quick.env), dict(quick.policy), dict(quick.train))
     )
+    # The same policies under PPO (several clipped updates per sample: fewer agent-steps
+    # a second, more learning per step)
+    for case in [out[3], out[1], out[6], out[7]]:
+        out.append(Case(f"{case.name}, ppo", case.env, case.policy, {**case.train, **PPO_TRAIN}))
     return out
 
 

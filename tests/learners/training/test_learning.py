@@ -1,10 +1,11 @@
-"""A CI-sized A3C run with two robots learns: it ends clearly better than untrained.
+"""CI-sized A3C and PPO runs with two robots learn: each ends clearly better than untrained.
 
 Small enough for CI (about 40 s on one core) and sharp enough to fail when learning
 breaks: a sign error in the advantages, a loss that does not reach the network, a
 broken team reward or bootstrap each leave the team at its untrained level.
 """
 
+import pytest
 import torch
 
 from learners.evaluation.batch import evaluate_batch
@@ -13,8 +14,22 @@ from learners.training.a3c import train
 from learners.training.config import TrainSpec
 from mjnav.world.config import NavConfig
 
+TRAINERS = {
+    "a3c": {"t_max": 8, "total_steps": 160_000, "lr": 3e-3},
+    # PPO reuses each rollout for 4 × 4 updates: fewer steps reach the same level
+    "ppo": {
+        "algorithm": "ppo",
+        "epochs": 4,
+        "minibatches": 4,
+        "t_max": 16,
+        "total_steps": 60_000,
+        "lr": 1e-3,
+    },
+}
 
-def test_two_robots_learn_to_reach_the_goal(tmp_path):
+
+@pytest.mark.parametrize("trainer", sorted(TRAINERS))
+def test_two_robots_learn_to_reach_the_goal(tmp_path, trainer):
     # 7×7 open maze, two robots, 20 steps: the goal is nearly always in the 7×7 view,
     # so a reactive team can learn to walk to it; random moves arrive together rarely.
     env = NavConfig(size=7, density=0.0, n_agents=2, max_steps=20)
@@ -32,12 +47,10 @@ def test_two_robots_learn_to_reach_the_goal(tmp_path):
         {
             "workers": 1,
             "envs_per_worker": 32,
-            "t_max": 8,
-            "total_steps": 160_000,
-            "eval_every": 160_000,
+            "eval_every": TRAINERS[trainer]["total_steps"],
             "eval_episodes": 300,
-            "lr": 3e-3,
             "seed": 0,
+            **TRAINERS[trainer],
         },
     )
     row = train(spec, tmp_path, quiet=True)
