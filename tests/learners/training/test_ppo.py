@@ -154,3 +154,42 @@ def test_the_targets_are_the_stepwise_gae_of_the_team_reward():
                         expected, abs=1e-5
                     )
     assert ended > 0  # the rollout crossed episode ends
+
+
+@pytest.mark.parametrize(("first", "then"), [("a3c", "ppo"), ("ppo", "a3c")])
+def test_a_run_resumes_across_trainers(tmp_path, first, then):
+    """The trainers share the run directory, models and shared Adam: a run started under
+    one continues under the other, counters and curve included."""
+    from learners.training.a3c import train
+    from learners.training.checkpoint import load_checkpoint
+
+    def spec(algorithm: str, total: int) -> TrainSpec:
+        return TrainSpec.build(
+            NavConfig(size=7, view=5, comm_bits=2, max_steps=20),
+            {"hidden": 8, "encoder_layers": 2, "core_size": 16, "head_hidden": 8},
+            {
+                "algorithm": algorithm,
+                "minibatches": 2,
+                "workers": 1,
+                "envs_per_worker": 2,
+                "t_max": 10,
+                "total_steps": total,
+                "eval_every": 200,
+                "eval_episodes": 2,
+                "max_restarts": 0,
+            },
+        )
+
+    train(spec(first, 400), tmp_path, quiet=True)
+    before = load_checkpoint(tmp_path / "checkpoint.pt")
+    train(spec(then, 600), tmp_path, quiet=True)
+    after = load_checkpoint(tmp_path / "checkpoint.pt")
+    assert before["counters"]["step"] == 400 and after["counters"]["step"] == 600
+    assert after["counters"]["generation"] == 1
+    # the resumed run trained on: its weights moved from the first run's
+    moved = [
+        not torch.equal(a, b)
+        for a, b in zip(before["models"].values(), after["models"].values(), strict=True)
+        if a.is_floating_point()
+    ]
+    assert any(moved)
