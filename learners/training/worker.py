@@ -40,6 +40,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from learners.allocator import retain_freed_memory
 from learners.networks.normalization import load_statistics, statistics
 from learners.networks.policy import make_policies, set_listening
 from learners.networks.team import TeamCarry
@@ -142,6 +143,8 @@ def start_worker(spec: TrainSpec, seed: int) -> tuple[BatchGridWorld, nn.ModuleL
 
     Shared by the process workers here and the Ray actors (``learners.training.ray_a3c``).
     """
+    # Freed blocks stay in the worker: every step reallocates the same large tensors.
+    retain_freed_memory()
     # Seeding block of this worker: torch's global RNG drives move, message and
     # abstractor sampling; the env copies are seeded from the same seed.
     torch.manual_seed(seed)
