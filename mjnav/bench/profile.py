@@ -197,11 +197,13 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"--rollouts {args.rollouts} / --rows {args.rows}: expected ≥ 1 and ≥ 0")
     if args.acting < 1 or not args.seconds > 0:
         parser.error(f"--acting {args.acting} / --seconds {args.seconds}: expected ≥ 1 and > 0")
-    chosen = [case for case in cases() if not args.only or args.only in case.name]
+    # A3C's rollout and backward: the PPO rows of bench train update otherwise
+    profiled = [case for case in cases() if case.train.get("algorithm", "a3c") == "a3c"]
+    chosen = [case for case in profiled if not args.only or args.only in case.name]
     if args.perception:
         chosen = [case for case in chosen if case.policy.get("encoder", "rgcn") == "rgcn"]
     if not chosen:
-        names = "; ".join(case.name for case in cases())
+        names = "; ".join(case.name for case in profiled)
         parser.error(f"--only {args.only!r} matches no case; the cases are: {names}")
     if args.retain_memory and not retain_freed_memory():
         print("--retain-memory: this C library has no glibc mallopt; timing as it is")
