@@ -42,6 +42,8 @@ mjnav run learning_compare --quiet && copy learning_compare learning_compare
 mjnav run learning_target --set policy.encoder=flat --set policy.abstractor=none \
   --set train.minutes=10 --set train.eval_every=2000000 --out runs/learning_target_flat --quiet \
   && copy learning_target_flat learning_target_flat
+# 30 minutes a run against the 8M plateau, the flat encoder under PPO and A3C.
+mjnav run plateau_30min --quiet && copy plateau_30min plateau_30min
 # Sim-to-grid transfer along a sweep of camera realism (the quickstart's
 # recipe; about 16 minutes), then the same policy fine-tuned in MuJoCo (about 10).
 mjnav run sim2grid --quiet && copy sim2grid sim2grid
