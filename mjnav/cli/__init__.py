@@ -21,7 +21,6 @@ import sys
 import threading
 from collections.abc import Sequence
 
-from learners.allocator import retain_freed_memory
 from mjnav.world.config import ConfigError
 from mjnav.world.errors import UserError
 
@@ -87,7 +86,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 def entry() -> None:
     """The ``mjnav`` executable and ``python -m mjnav``: ``main``, and after an interrupt
     the exit by its signal (130/143 in a shell), after the exit handlers have run."""
-    retain_freed_memory()  # evaluations and benches reallocate the same large tensors
     code = main()
     interrupts = {128 + signal.SIGINT: signal.SIGINT, 128 + signal.SIGTERM: signal.SIGTERM}
     if code in interrupts:
