@@ -40,10 +40,10 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from learners.allocator import retain_freed_memory
 from learners.networks.normalization import load_statistics, statistics
 from learners.networks.policy import make_policies, set_listening
 from learners.networks.team import TeamCarry
+from learners.training.allocator import retain_freed_memory
 from learners.training.child_signals import ignore_interrupts
 from learners.training.config import (
     TrainSpec,

@@ -19,7 +19,7 @@ forward and backward.
     mjnav bench profile --perception --only "6 bits" [--batches 512,2048] [--acting 128]
 
 ``--retain-memory`` first keeps freed memory in the process
-(``learners.allocator.retain_freed_memory``), as a worker that calls it does.
+(``learners.training.allocator.retain_freed_memory``), as a worker that calls it does.
 """
 
 from __future__ import annotations
@@ -32,8 +32,8 @@ import numpy as np
 import torch
 from torch.profiler import ProfilerActivity, profile
 
-from learners.allocator import retain_freed_memory
 from learners.networks.policy import GraphEncoder, PolicyConfig
+from learners.training.allocator import retain_freed_memory
 from learners.training.config import TrainSpec
 from learners.training.worker import rollout_gradients, start_worker
 from mjnav.bench.train import Case, cases
@@ -190,7 +190,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--retain-memory",
         action="store_true",
-        help="keep freed memory in the process (learners.allocator) before timing",
+        help="keep freed memory in the process (learners.training.allocator) before timing",
     )
     args = parser.parse_args(argv)
     if args.rollouts < 1 or args.rows < 0:

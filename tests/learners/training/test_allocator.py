@@ -11,7 +11,7 @@ import pytest
 _SCRIPT = """
 import resource, sys
 import numpy as np
-from learners.allocator import retain_freed_memory
+from learners.training.allocator import retain_freed_memory
 if sys.argv[1] == "retain":
     assert retain_freed_memory()
 def faults():
