@@ -10,6 +10,7 @@ process start-up is not in it. Beside it, in the same run: the batch env alone w
 moves (one process), and the team's forward pass alone (no gradients, one thread).
 
     mjnav bench train [--seconds 30] [--backend grid|mujoco] [--only NAME]
+                      [--copies 128 --t-max 4]
     mjnav bench train -- --seconds 30
 """
 
@@ -20,7 +21,7 @@ import contextlib
 import io
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -162,11 +163,25 @@ def main(argv: list[str] | None = None) -> None:
         choices=tuple(PRESETS),
         help="MuJoCo only: the camera-realism preset of the physics backend",
     )
+    parser.add_argument(
+        "--copies",
+        type=int,
+        help="env copies per worker for every case (default: each case's own [train] table)",
+    )
+    parser.add_argument(
+        "--t-max", type=int, help="decision steps per rollout for every case (default: its own)"
+    )
     args = parser.parse_args(argv)
+    for flag, value in (("--copies", args.copies), ("--t-max", args.t_max)):
+        if value is not None and value < 1:
+            parser.error(f"{flag} {value} is invalid: expected a positive integer")
     if args.preset and args.backend != "mujoco":
         parser.error(f"--preset needs --backend mujoco, got --backend {args.backend}")
     physics = {"preset": args.preset} if args.preset else None
     chosen = [case for case in cases() if not args.only or args.only in case.name]
+    override = {"envs_per_worker": args.copies, "t_max": args.t_max}
+    override = {key: value for key, value in override.items() if value is not None}
+    chosen = [replace(case, train={**case.train, **override}) for case in chosen]
     if not chosen:
         names = "; ".join(case.name for case in cases())
         parser.error(f"--only {args.only!r} matches no case; the cases are: {names}")
@@ -175,6 +190,7 @@ def main(argv: list[str] | None = None) -> None:
     print(
         f"training throughput, {where} backend, {args.seconds:.0f} s of training per "
         f"policy; env and forward rates on one process / one thread"
+        + "".join(f", {key} = {value}" for key, value in override.items())
     )
     print(f"{'policy':<34} {'workers':>7} {'train loop':>12} {'env only':>12} {'forward only':>13}")
     for case in chosen:
