@@ -60,7 +60,7 @@ from torch import nn
 
 from learners.evaluation.metrics import METRICS, Estimate, batch_episode_metrics, estimate
 from learners.evaluation.stats import derangement
-from learners.networks.noise import RowNoise
+from learners.networks.noise import Noise, RowNoise
 from learners.networks.policy import PolicyOutput, set_greedy
 from learners.networks.random_masks import KeepRates, mask_controls, set_mask_mode
 from learners.networks.team import TeamCarry, choose_moves, sent_bits
@@ -247,26 +247,9 @@ def play_episodes(
             mask_noise = RowNoise([masks[b] for b in live])
             for control in controls:
                 control.generator = mask_noise
-        outputs = carry.act(policies, seen, config.size, rows_noise)
-        moves[:] = 0
-        moves[live] = choose_moves(outputs, greedy, rows_noise).numpy()
-        if bits is not None:
-            bits[:] = 0
-            bits[live] = sent_bits(outputs)
-        if recorder is not None:
-            recorder(
-                StepRecord(
-                    live,
-                    seen,
-                    outputs,
-                    moves[live].copy(),
-                    world.positions[live].copy(),
-                    world.goals[live].copy(),
-                    carry.arrived.copy(),
-                    world.steps[live].copy(),
-                    episodes,
-                )
-            )
+        outputs = _decide(
+            policies, carry, seen, world, live, episodes, moves, bits, greedy, rows_noise, recorder
+        )
         step = world.step(moves, bits)
         returns += step.rewards
         collisions += step.collisions.sum(axis=1)
@@ -295,6 +278,45 @@ def play_episodes(
                     masks[b] = episode_stream(mask_base, int(maze[playing[b]]))
             _replace(obs, restart, world.reset_copies(restart, maze[playing[restart]].tolist()))
     return rows  # type: ignore[return-value]
+
+
+def _decide(
+    policies: nn.ModuleList | Sequence[nn.Module],
+    carry: TeamCarry,
+    seen: BatchObs,
+    world: BatchGridWorld,
+    live: np.ndarray,
+    episodes: np.ndarray,
+    moves: np.ndarray,
+    bits: np.ndarray | None,
+    greedy: bool,
+    noise: Noise,
+    recorder: Callable[[StepRecord], None] | None,
+) -> list[PolicyOutput]:
+    """The team's decision for the ``live`` copies (what ``seen`` holds): their moves and
+    sent bits written into ``moves`` and ``bits`` (every other copy 0), the step handed
+    to ``recorder``; returns the policies' outputs."""
+    outputs = carry.act(policies, seen, world.config.size, noise)
+    moves[:] = 0
+    moves[live] = choose_moves(outputs, greedy, noise).numpy()
+    if bits is not None:
+        bits[:] = 0
+        bits[live] = sent_bits(outputs)
+    if recorder is not None:
+        recorder(
+            StepRecord(
+                live,
+                seen,
+                outputs,
+                moves[live].copy(),
+                world.positions[live].copy(),
+                world.goals[live].copy(),
+                carry.arrived.copy(),
+                world.steps[live].copy(),
+                episodes,
+            )
+        )
+    return outputs
 
 
 def _replace(obs: BatchObs, copies: list[int], fresh: BatchObs) -> None:
@@ -407,26 +429,19 @@ def play_chunk(
             assert intervention is not None
             seen = intervention(seen, episodes[live], world.steps[live])
             carry.sent = None  # the policies read the altered messages as they are
-        outputs = carry.act(policies, seen, config.size, generator)
-        moves[:] = 0
-        moves[live] = choose_moves(outputs, greedy, generator).numpy()
-        if bits is not None:
-            bits[:] = 0
-            bits[live] = sent_bits(outputs)
-        if recorder is not None:
-            recorder(
-                StepRecord(
-                    live,
-                    seen,
-                    outputs,
-                    moves[live].copy(),
-                    world.positions[live].copy(),
-                    world.goals[live].copy(),
-                    carry.arrived.copy(),
-                    world.steps[live].copy(),
-                    episodes[live],
-                )
-            )
+        outputs = _decide(
+            policies,
+            carry,
+            seen,
+            world,
+            live,
+            episodes[live],
+            moves,
+            bits,
+            greedy,
+            generator,
+            recorder,
+        )
         step = world.step(moves, bits)
         returns += step.rewards
         collisions += step.collisions.sum(axis=1)

@@ -62,6 +62,7 @@ from torch import Tensor, nn
 
 from learners.networks import edge_kernels
 from learners.networks.gumbel import binary_gumbel_st, logistic_relaxation
+from learners.networks.noise import Noise
 from learners.networks.rgcn import RGCN
 
 
@@ -128,7 +129,7 @@ class NoAbstractor(nn.Module):
         h: Tensor,
         adjacency: Tensor,
         features: Tensor,
-        generator: torch.Generator | None = None,
+        generator: Noise = None,
     ) -> AbstractedGraph:
         mask = h.new_ones(h.shape[:-1])
         return AbstractedGraph(h, adjacency, mask, h.new_zeros(()))
@@ -335,7 +336,7 @@ class MLPAbstractor(nn.Module):
         # order, so both paths draw the same noise for the same edge
         return scores.t().contiguous().t()
 
-    def keep_mask(self, scores: Tensor, generator: torch.Generator | None) -> Tensor:
+    def keep_mask(self, scores: Tensor, generator: Noise) -> Tensor:
         """Hard 0/1 keep decisions with straight-through gradients, shaped like ``scores``."""
         if not self.sampling:
             return (scores > 0).to(scores.dtype)
@@ -346,7 +347,7 @@ class MLPAbstractor(nn.Module):
         h: Tensor,
         adjacency: Tensor,
         features: Tensor,
-        generator: torch.Generator | None = None,
+        generator: Noise = None,
     ) -> AbstractedGraph:
         batch, n = h.shape[0], h.shape[1]
         if adjacency.dim() != 3 or adjacency.shape[0] != self.num_relations:
@@ -553,7 +554,7 @@ class RGAEAbstractor(nn.Module):
         h: Tensor,
         adjacency: Tensor,
         features: Tensor,
-        generator: torch.Generator | None = None,
+        generator: Noise = None,
     ) -> AbstractedGraph:
         z = self.encoder(h, adjacency)
         # The reconstruction (a (batch, R, N, N) decoding) is only a training loss: acting

@@ -284,9 +284,7 @@ class GraphEncoder(nn.Module):
         width = d + self.tiles
         self.out_channels = n * width if config.readout == "flat" else 2 * width
 
-    def forward(
-        self, features: Tensor, generator: torch.Generator | None = None
-    ) -> tuple[Tensor, Tensor]:
+    def forward(self, features: Tensor, generator: Noise = None) -> tuple[Tensor, Tensor]:
         """(batch, N, F) features → readout (batch, out_channels) and the abstraction loss."""
         if self.embed is not None:
             scored = self.abstractor(self.embed(features), self.adjacency, features, generator)
@@ -330,9 +328,7 @@ class FlatEncoder(nn.Module):
         self.body = nn.Sequential(nn.Linear(inputs, config.flat_hidden), nn.ReLU())
         self.out_channels = config.flat_hidden
 
-    def forward(
-        self, features: Tensor, generator: torch.Generator | None = None
-    ) -> tuple[Tensor, Tensor]:
+    def forward(self, features: Tensor, generator: Noise = None) -> tuple[Tensor, Tensor]:
         onehot = features[..., : self.classes].flatten(1)
         return self.body(onehot), features.new_zeros(())
 
@@ -481,7 +477,7 @@ class AgentPolicy(nn.Module):
         obs: ObservationBatch,
         hidden: Tensor | None = None,
         messages: Tensor | None = None,
-        generator: torch.Generator | None = None,
+        generator: Noise = None,
     ) -> PolicyOutput:
         """One step for a batch.
 
@@ -502,7 +498,7 @@ class AgentPolicy(nn.Module):
         abstraction_loss: Tensor,
         hidden: Tensor | None = None,
         messages: Tensor | None = None,
-        generator: torch.Generator | None = None,
+        generator: Noise = None,
     ) -> PolicyOutput:
         """The step after perception: ``forward`` is ``decide`` of ``perception``'s
         ``(readout, abstraction_loss)`` for ``obs.features``. Split so that a replay can
@@ -572,9 +568,7 @@ class AgentPolicy(nn.Module):
         return counterfactual, self.trunks[0](detached, state)[0][0][0]
 
 
-def shuffle_within(
-    labels: Tensor | None, rows: int, generator: torch.Generator | None = None
-) -> Tensor:
+def shuffle_within(labels: Tensor | None, rows: int, generator: Noise = None) -> Tensor:
     """int64 (rows,) an order in which every row takes another row of its group: a random
     cycle through each group's rows (``labels`` (rows,), None: one group), so that no
     row keeps its own and a row alone in its group is the only one kept. Row ``i`` reads

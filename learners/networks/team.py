@@ -23,6 +23,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from learners.networks.noise import Noise
 from learners.networks.observations import ObservationBatch, observation_tensors
 from learners.networks.policy import AgentPolicy, PolicyOutput, relay, sample_moves
 from mjnav.envs.batch import BatchObs
@@ -34,7 +35,7 @@ def team_step(
     hidden: Sequence[Tensor | None],
     sent_bits: Sequence[Tensor] | None,
     size: tuple[int, int],
-    generator: torch.Generator | None = None,
+    generator: Noise = None,
     arrived: np.ndarray | None = None,
     last_moves: np.ndarray | None = None,
 ) -> list[PolicyOutput]:
@@ -96,7 +97,7 @@ def team_decide(
     batches: list[ObservationBatch],
     hidden: Sequence[Tensor | None],
     relayed: Sequence[Tensor | None],
-    generator: torch.Generator | None = None,
+    generator: Noise = None,
     perceived: Sequence[Perceived] | None = None,
 ) -> list[PolicyOutput]:
     """Every agent's output for its batch, the received messages already relayed.
@@ -136,7 +137,7 @@ def _shared_step(
     batches: list[ObservationBatch],
     hidden: Sequence[Tensor | None],
     relayed: Sequence[Tensor | None],
-    generator: torch.Generator | None,
+    generator: Noise,
     perceived: Sequence[Perceived] | None = None,
 ) -> list[PolicyOutput]:
     """One forward of a shared policy over the whole team (agent-major), split per agent."""
@@ -164,7 +165,7 @@ def _shared_step(
 
 
 def choose_moves(
-    outputs: Sequence[PolicyOutput], greedy: bool = False, generator: torch.Generator | None = None
+    outputs: Sequence[PolicyOutput], greedy: bool = False, generator: Noise = None
 ) -> Tensor:
     """int64 (B, N): every agent's move, the most likely (``greedy``) or sampled with
     ``generator`` (torch's global generator when None), agent by agent."""
@@ -219,7 +220,7 @@ class TeamCarry:
         policies: Sequence[AgentPolicy] | nn.ModuleList,
         obs: BatchObs,
         size: tuple[int, int],
-        generator: torch.Generator | None = None,
+        generator: Noise = None,
     ) -> list[PolicyOutput]:
         """Every agent's output for ``obs`` from this carry (``team_step``)."""
         return team_step(

@@ -16,5 +16,9 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
         "profile",
         "one worker's rollout and backward by batch size, and its operator profile",
     ),
+    "ceiling": (
+        "ceiling",
+        "multiply-adds per agent-step against this machine's matrix-product rate",
+    ),
     "signal": ("signal", "whether the message learner learns a one-step signalling game"),
 }

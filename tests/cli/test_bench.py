@@ -104,3 +104,40 @@ def test_profile_benchmark_times_the_graph_encoder_alone(capsys):
     assert "paper 8 layers, mlp, 0 bits: graph encoder on one thread" in out
     assert "forward + backward,     4 views:" in out and "forward, no grad,       3 views:" in out
     assert "Self CPU" in out
+
+
+def test_train_benchmark_rejects_a_batch_override_below_one_in_one_line(capsys):
+    for flag in ("--copies", "--t-max"):
+        with pytest.raises(SystemExit) as info:
+            main(["bench", "train", "--only", "quickstart", flag, "0"])
+        assert info.value.code == 2
+        err = capsys.readouterr().err
+        assert f"{flag} 0 is invalid: expected a positive integer" in err
+        assert "Traceback" not in err
+
+
+def test_ceiling_counts_every_product_of_a_shared_graph_layer():
+    from dataclasses import replace
+
+    from mjnav.bench.ceiling import forward_macs
+    from mjnav.bench.train import cases
+
+    quick = next(case for case in cases() if case.name.startswith("quickstart"))
+    shallow = replace(quick, policy={**quick.policy, "encoder_layers": 2})
+    deeper = replace(quick, policy={**quick.policy, "encoder_layers": 3})
+    # One more 16-wide layer on the 49-node view: H·V_k for 2 bases and the root
+    # weight, then the (N, 2N) mixed adjacency times the projected states; and once per
+    # forward of each agent's own policy (3 views), the 14 relations' adjacency mixed
+    # into the 2 bases.
+    layer = 49 * 16 * 16 * 3 + 49 * 98 * 16 + 49 * 49 * 14 * 2 / 3
+    assert forward_macs(deeper, 3) - forward_macs(shallow, 3) == pytest.approx(layer)
+
+
+def test_ceiling_benchmark_prints_a_ceiling_per_policy(capsys):
+    assert main(["bench", "ceiling", "--only", "quickstart", "--copies", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "G multiply-adds/s" in out and "quickstart policy (9×9)" in out
+    with pytest.raises(SystemExit) as info:
+        main(["bench", "ceiling", "--workers", "0"])
+    assert info.value.code == 2
+    assert "expected ≥ 1 each" in capsys.readouterr().err
