@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mjnav.envs.spaces import NO_GOAL
 from mjnav.world import channel
 from mjnav.world.config import NavConfig
 from mjnav.world.maze import N_MOVES, generate_layout
@@ -34,11 +35,24 @@ class BatchObs:
     """uint8 (B, N, N-1, bits) received on the previous step; None without a channel."""
     position: np.ndarray | None
     """int16 (B, N, 2) own cells when ``observe_position`` is set, else None."""
+    goal: np.ndarray | None = None
+    """int16 (B, N, 2) the goal's cell, (-1, -1) for robots not told it, when
+    ``goal_known_by`` names some robot, else None (``mjnav.envs.spaces``)."""
 
     def take(self, index: np.ndarray) -> BatchObs:
         """The observations of the copies in ``index`` (copies, not views)."""
         pick = lambda a: None if a is None else a[index].copy()  # noqa: E731
-        return BatchObs(self.tiles[index].copy(), pick(self.messages), pick(self.position))
+        return BatchObs(
+            self.tiles[index].copy(), pick(self.messages), pick(self.position), pick(self.goal)
+        )
+
+    def put(self, index: np.ndarray, fresh: BatchObs) -> None:
+        """Write ``fresh``, the observations of the copies in ``index``, into these."""
+        self.tiles[index] = fresh.tiles
+        for name in ("messages", "position", "goal"):
+            value = getattr(fresh, name)
+            if value is not None:
+                getattr(self, name)[index] = value
 
 
 def stack_observations(
@@ -57,7 +71,7 @@ def stack_observations(
         raise ValueError(
             f"observations of {agents[0]} have no 'tiles': {sorted(per_copy[0][agents[0]])}"
         )
-    return BatchObs(tiles, stacked("messages"), stacked("position"))
+    return BatchObs(tiles, stacked("messages"), stacked("position"), stacked("goal"))
 
 
 @dataclass
@@ -104,6 +118,12 @@ class BatchGridWorld:
             h, w = self._pinned.shape
         self.walls = np.zeros((num_envs, h, w), dtype=bool)
         self.padded = np.zeros((num_envs, h + 2 * pad, w + 2 * pad), dtype=np.int8)
+        # Robots outside goal_seen_by read their tiles off maps without the goal.
+        self._blind = np.array([not config.sees_goal(i) for i in range(n)], dtype=bool)
+        self._padded_blind = np.zeros_like(self.padded) if self._blind.any() else None
+        self._knows = np.zeros(n, dtype=bool)
+        self._knows[list(config.goal_known_by)] = True
+        self.horizon = np.full(num_envs, config.max_steps, dtype=np.int64)
         self.goals = np.zeros((num_envs, 2), dtype=np.int64)
         self.positions = np.zeros((num_envs, n, 2), dtype=np.int64)
         self.arrived = np.zeros((num_envs, n), dtype=bool)
@@ -162,12 +182,16 @@ class BatchGridWorld:
         )
         self.walls[b] = layout.walls
         self.padded[b] = static_map(layout, cfg.view)
+        if self._padded_blind is not None:
+            self._padded_blind[b] = static_map(layout, cfg.view, show_goal=False)
         self.goals[b] = layout.goal
         self.positions[b] = layout.starts
         self.arrived[b] = False
         self.steps[b] = 0
         self.path_length[b] = 0
-        self.shortest[b] = layout.shortest_paths()
+        shortest = layout.shortest_paths()
+        self.shortest[b] = shortest
+        self.horizon[b] = cfg.horizon(shortest)
         self.received[b] = 0
 
     def step(self, moves: np.ndarray, messages: np.ndarray | None = None) -> BatchStep:
@@ -190,7 +214,7 @@ class BatchGridWorld:
         on_way = ~was_arrived
         rewards += on_way * (cfg.reward_step + cfg.reward_goal * self.arrived)
         rewards += all_arrived[:, None] * np.float32(cfg.reward_team)
-        truncated = ~all_arrived & (self.steps >= cfg.max_steps)
+        truncated = ~all_arrived & (self.steps >= self.horizon)
         finished = np.flatnonzero(all_arrived | truncated)
         result = BatchStep(
             obs=self._observe(),
@@ -210,12 +234,7 @@ class BatchGridWorld:
             result.final_obs = result.obs.take(finished)
             for b in finished:
                 self._reset_copy(int(b))
-            fresh = self._observe(finished)
-            result.obs.tiles[finished] = fresh.tiles
-            if fresh.messages is not None:
-                result.obs.messages[finished] = fresh.messages  # type: ignore[index]
-            if fresh.position is not None:
-                result.obs.position[finished] = fresh.position  # type: ignore[index]
+            result.obs.put(finished, self._observe(finished))
         return result
 
     def _check_actions(
@@ -261,10 +280,18 @@ class BatchGridWorld:
     def _observe(self, index: np.ndarray | None = None) -> BatchObs:
         cfg = self.config
         sel = slice(None) if index is None else index
-        tiles = observe_tiles_batch(self.padded[sel], self.positions[sel], cfg.view)
+        positions = self.positions[sel]
+        tiles = observe_tiles_batch(self.padded[sel], positions, cfg.view)
+        if self._padded_blind is not None:
+            blind = observe_tiles_batch(self._padded_blind[sel], positions, cfg.view)
+            tiles[:, self._blind] = blind[:, self._blind]
         messages = self.received[sel].copy() if cfg.has_channel else None
-        position = self.positions[sel].astype(np.int16) if cfg.observe_position else None
-        return BatchObs(tiles, messages, position)
+        position = positions.astype(np.int16) if cfg.observe_position else None
+        goal = None
+        if cfg.observes_goal:
+            cells = np.broadcast_to(self.goals[sel][:, None, :], positions.shape)
+            goal = np.where(self._knows[:, None], cells, NO_GOAL).astype(np.int16)
+        return BatchObs(tiles, messages, position, goal)
 
 
 def _generators(seed: int | None) -> tuple[np.random.Generator, np.random.Generator]:

@@ -8,7 +8,9 @@ produces each agent's tiles, so a policy trained on one runs unchanged on anothe
 Episode rules: an agent that reaches the goal gets ``reward_goal`` once and stays
 there; it remains in ``agents``, its moves are ignored and it keeps sending and
 receiving messages. When every agent has arrived each gets ``reward_team`` and the
-episode terminates for all; at ``max_steps`` it truncates for all.
+episode terminates for all; at its horizon (``max_steps``, or with ``max_steps_factor``
+a multiple of the farthest robot's shortest path: ``NavConfig.horizon``) it truncates
+for all.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from mjnav.envs.spaces import action_space, observation_space, parse_action
+from mjnav.envs.spaces import action_space, goal_observations, observation_space, parse_action
 from mjnav.world import channel
 from mjnav.world.config import NavConfig
 from mjnav.world.maze import Cell, Layout, generate_layout
@@ -113,6 +115,8 @@ class CoopNavEnv(ParallelEnv):
         self._arrived = [False] * cfg.n_agents
         self._path_length = [0] * cfg.n_agents
         self._shortest = self.layout.shortest_paths()
+        self._horizon = cfg.horizon(self._shortest)
+        self._goal_obs = goal_observations(cfg, self.layout.goal) if cfg.observes_goal else None
         self._steps = 0
         self._received = np.zeros((cfg.n_agents, max(cfg.n_agents - 1, 0), cfg.comm_bits), np.uint8)
         extra = self.backend.reset(self.layout, self._backend_rng)
@@ -138,7 +142,7 @@ class CoopNavEnv(ParallelEnv):
             raise ValueError(
                 f"layout has {layout.n_agents} starts but the env has n_agents={cfg.n_agents}"
             )
-        if max(layout.shape) > max(cfg.size) and cfg.observe_position:
+        if max(layout.shape) > max(cfg.size) and (cfg.observe_position or cfg.observes_goal):
             raise ValueError(
                 f"layout shape {layout.shape} exceeds size {cfg.size} of the position space"
             )
@@ -178,7 +182,7 @@ class CoopNavEnv(ParallelEnv):
             rewards[agent] = float(r)
         # A backend reports a physics fault in its info; the episode cannot go on.
         fault = any(e.get("physics_error") for e in extra)
-        truncated = not all_arrived and (fault or self._steps >= cfg.max_steps)
+        truncated = not all_arrived and (fault or self._steps >= self._horizon)
         terminations = dict.fromkeys(self.possible_agents, all_arrived)
         truncations = dict.fromkeys(self.possible_agents, truncated)
         observations = self._observations()
@@ -220,6 +224,8 @@ class CoopNavEnv(ParallelEnv):
                 o["messages"] = self._received[i].copy()
             if cfg.observe_position:
                 o["position"] = np.array(self._positions[i], dtype=np.int16)
+            if self._goal_obs is not None:
+                o["goal"] = self._goal_obs[i].copy()
             obs[agent] = o
         return obs
 
@@ -262,3 +268,8 @@ class CoopNavEnv(ParallelEnv):
     @property
     def steps(self) -> int:
         return self._steps
+
+    @property
+    def horizon(self) -> int:
+        """Steps after which this episode truncates (``NavConfig.horizon``)."""
+        return self._horizon

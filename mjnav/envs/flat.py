@@ -12,7 +12,9 @@ Observation: one float32 vector, the concatenation, in this order, of
   entries in 0..4, ``mjnav.world.tiles.Tile``);
 - ``messages``: the bits received from each other agent, (N-1) × comm_bits entries
   (only when the env has a channel);
-- ``position``: the agent's own (row, col) in cells (only with ``observe_position``).
+- ``position``: the agent's own (row, col) in cells (only with ``observe_position``);
+- ``goal``: the goal's (row, col), or (-1, -1) for a robot not told it (only when
+  ``goal_known_by`` names some robot, ``mjnav.envs.spaces``).
 
 ``FlatNavEnv.segments`` gives each part's slice of the vector. A backend's extra
 entries (the MuJoCo camera images of ``return_image``) are left out.
@@ -30,6 +32,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from mjnav.envs.env import CoopNavEnv
+from mjnav.envs.spaces import NO_GOAL
 from mjnav.world.maze import N_MOVES
 from mjnav.world.tiles import N_TILE_CLASSES
 
@@ -56,10 +59,10 @@ class FlatNavEnv(ParallelEnv):
         highs: list[np.ndarray] = []
         segments: dict[str, slice] = {}
 
-        def add(name: str, size: int, high: float) -> None:
+        def add(name: str, size: int, high: float, low: float = 0.0) -> None:
             start = sum(len(x) for x in lows)
             segments[name] = slice(start, start + size)
-            lows.append(np.zeros(size, np.float32))
+            lows.append(np.full(size, low, np.float32))
             highs.append(np.full(size, high, np.float32))
 
         if tiles == "onehot":
@@ -70,6 +73,8 @@ class FlatNavEnv(ParallelEnv):
             add("messages", (cfg.n_agents - 1) * cfg.comm_bits, 1.0)
         if cfg.observe_position:
             add("position", 2, max(cfg.size) - 1)
+        if cfg.observes_goal:
+            add("goal", 2, max(cfg.size) - 1, NO_GOAL)
         self.segments = segments
         self._observation_space = spaces.Box(np.concatenate(lows), np.concatenate(highs))
         self._action_space: spaces.Space[Any] = (
@@ -136,6 +141,8 @@ class FlatNavEnv(ParallelEnv):
             out[self.segments["messages"]] = obs["messages"].reshape(-1)
         if "position" in self.segments:
             out[self.segments["position"]] = obs["position"]
+        if "goal" in self.segments:
+            out[self.segments["goal"]] = obs["goal"]
         return out
 
     def unflatten_action(self, agent: str, action: Any) -> dict[str, Any]:

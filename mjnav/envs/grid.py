@@ -24,7 +24,14 @@ class GridBackend:
         """Start an episode; the grid draws nothing from ``rng``."""
         self._layout = layout
         self._walls = layout.walls.tolist()
-        self._padded = static_map(layout, self.config.view)
+        # One map per robot: the map without the goal for those outside goal_seen_by.
+        seen = static_map(layout, self.config.view)
+        hidden = seen
+        if self.config.goal_seen_by is not None:
+            hidden = static_map(layout, self.config.view, show_goal=False)
+        self._maps = [
+            seen if self.config.sees_goal(i) else hidden for i in range(len(layout.starts))
+        ]
         self._no_extra: list[dict[str, Any]] = [{} for _ in layout.starts]
         return self._no_extra
 
@@ -37,7 +44,7 @@ class GridBackend:
 
     def observe(self, positions: list[Cell]) -> tuple[list[np.ndarray], list[dict[str, Any]]]:
         view = self.config.view
-        tiles = [observe_tiles(self._padded, positions, i, view) for i in range(len(positions))]
+        tiles = [observe_tiles(self._maps[i], positions, i, view) for i in range(len(positions))]
         return tiles, self._no_extra
 
     def render(self, positions: list[Cell]) -> np.ndarray:

@@ -4,7 +4,13 @@ Action: ``Dict({"move": Discrete(4), "message": MultiBinary(comm_bits)})``, with
 ``message`` when ``comm_bits`` is 0. Observation: ``tiles`` int8 (view, view) in the
 classes of ``mjnav.world.tiles.Tile``; ``messages`` uint8 (N-1, comm_bits), what each other
 agent sent on the previous step (only when there is a channel); ``position`` int16
-(row, col) when ``observe_position`` is set.
+(row, col) when ``observe_position`` is set; ``goal`` int16 (row, col) when
+``goal_known_by`` names some robot: the goal's cell for those robots, ``NO_GOAL`` (-1, -1)
+for the others, so every agent has one observation space.
+
+The goal's cell is absolute (the frame of ``position``), not an offset from the robot:
+a robot that knows it can name it to a partner in a frame they share, and it stays fixed
+while the robot moves (with ``observe_position`` the policy can form the offset itself).
 """
 
 from __future__ import annotations
@@ -18,6 +24,9 @@ from gymnasium import spaces
 from mjnav.world.config import NavConfig
 from mjnav.world.maze import N_MOVES
 from mjnav.world.tiles import N_TILE_CLASSES
+
+#: The ``goal`` entry of a robot that is not told the goal's cell (no cell is -1).
+NO_GOAL = -1
 
 
 def action_space(config: NavConfig) -> spaces.Dict:
@@ -41,11 +50,20 @@ def observation_space(
         )
     if config.observe_position:
         parts["position"] = spaces.Box(0, max(config.size) - 1, shape=(2,), dtype=np.int16)
+    if config.observes_goal:
+        parts["goal"] = spaces.Box(NO_GOAL, max(config.size) - 1, shape=(2,), dtype=np.int16)
     parts.update(extras or {})
     return spaces.Dict(parts)
 
 
 _INTEGER_TYPES = (int, np.integer)
+
+
+def goal_observations(config: NavConfig, goal: tuple[int, int]) -> np.ndarray:
+    """int16 (N, 2): each robot's ``goal`` entry (the cell, or ``NO_GOAL`` if not told)."""
+    out = np.full((config.n_agents, 2), NO_GOAL, dtype=np.int16)
+    out[list(config.goal_known_by)] = goal
+    return out
 
 
 def parse_action(agent: str, action: Any, comm_bits: int) -> tuple[int, np.ndarray | None]:

@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import math
 import tomllib
 import types
 import typing
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, fields
+from fractions import Fraction
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -39,7 +41,7 @@ def check(ok: bool, key: str, value: object, expected: str) -> None:
 MAX_COMM_BITS = 32
 #: NavConfig fields that fix the agents' observation and action spaces: a policy is built
 #: for them and runs only in an env that agrees on each.
-SPACE_KEYS = ("n_agents", "view", "comm_bits", "observe_position")
+SPACE_KEYS = ("n_agents", "view", "comm_bits", "observe_position", "goal_known_by")
 
 
 @dataclass(frozen=True)
@@ -79,6 +81,18 @@ class NavConfig:
     goal_cells: tuple[tuple[int, int], ...] | None = None
     """Interior cells (row, col) the goal is drawn from, uniformly per episode; None: any
     interior cell (the paper). For controls where the goal's place is one of a few."""
+    goal_seen_by: tuple[int, ...] | None = None
+    """Indices of the robots that see the goal in their tiles; None: every robot. In the
+    others' views the goal's cell reads as floor (as AGENT while a robot waits on it), on
+    every backend; the MuJoCo backend hides the pad from their cameras."""
+    goal_known_by: tuple[int, ...] = ()
+    """Indices of the robots told the goal's cell from the start, as the speaker of
+    PettingZoo MPE's ``simple_speaker_listener`` knows the target: when not empty, every
+    observation carries ``goal``, the absolute (row, col) for these robots and (-1, -1)
+    for the others (see ``mjnav.envs.spaces``)."""
+    max_steps_factor: float | None = None
+    """Truncate an episode at ceil(factor × the BFS start-to-goal length of the robot
+    farthest from the goal), never later than ``max_steps``; None: ``max_steps`` only."""
 
     def __post_init__(self) -> None:
         if isinstance(self.size, int) and not isinstance(self.size, bool):
@@ -128,6 +142,11 @@ class NavConfig:
                 self.goal_cells,
                 "None with a pinned layout (its text fixes the goal)",
             )
+        for key in ("goal_seen_by", "goal_known_by"):
+            self._check_agent_indices(key)
+        if self.max_steps_factor is not None:
+            factor = self.max_steps_factor
+            check(0.0 < factor < math.inf, "max_steps_factor", factor, "a finite number > 0")
         if self.layout is not None:
             try:
                 pinned = Layout.from_text(self.layout)
@@ -140,6 +159,42 @@ class NavConfig:
                 f"equal to the {pinned.n_agents} starts of the pinned layout",
             )
 
+    def _check_agent_indices(self, key: str) -> None:
+        """``key`` holds distinct robot indices in 0..n_agents-1 (stored as a tuple)."""
+        value = getattr(self, key)
+        if value is None:
+            return
+        check(
+            isinstance(value, (tuple, list)) and all(is_int(i) for i in value),
+            key,
+            value,
+            "a list of robot indices",
+        )
+        object.__setattr__(self, key, tuple(int(i) for i in value))  # lists from Python
+        check(
+            all(0 <= i < self.n_agents for i in value),
+            key,
+            value,
+            f"robot indices in 0..{self.n_agents - 1} (n_agents={self.n_agents})",
+        )
+        check(len(set(value)) == len(value), key, value, "distinct robot indices")
+
+    def sees_goal(self, agent: int) -> bool:
+        """Whether robot ``agent`` sees the goal in its tiles (``goal_seen_by``)."""
+        return self.goal_seen_by is None or agent in self.goal_seen_by
+
+    def horizon(self, shortest_paths: Iterable[int]) -> int:
+        """Steps before an episode whose robots start ``shortest_paths`` moves (BFS) from
+        the goal truncates: ``max_steps``, or with ``max_steps_factor`` the ceiling of the
+        factor times the longest of them, at most ``max_steps`` (and at least 1). The
+        product is exact in decimal (``Fraction`` of the factor's shortest repr), so 1.1 ×
+        10 is 11, not 12."""
+        if self.max_steps_factor is None:
+            return self.max_steps
+        farthest = max(shortest_paths, default=0)
+        steps = math.ceil(Fraction(repr(self.max_steps_factor)) * farthest)
+        return max(1, min(self.max_steps, steps))
+
     @property
     def pinned_layout(self) -> Layout | None:
         """The parsed ``layout`` text, or None."""
@@ -148,6 +203,11 @@ class NavConfig:
     @property
     def agent_names(self) -> tuple[str, ...]:
         return tuple(f"robot_{i}" for i in range(self.n_agents))
+
+    @property
+    def observes_goal(self) -> bool:
+        """Whether observations carry ``goal`` (some robot knows the goal's cell)."""
+        return len(self.goal_known_by) > 0
 
     @property
     def has_channel(self) -> bool:

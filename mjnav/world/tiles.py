@@ -4,7 +4,9 @@ The view is centred on the agent and world-aligned: row 0 of the view is its
 northernmost row. Cells outside the map read as WALL. Precedence on one cell:
 SELF (the centre) over GOAL over AGENT over the static map, so an agent that has
 arrived and waits on the goal shows as GOAL to the others (the goal is always
-enterable, and hiding it would hide the target).
+enterable, and hiding it would hide the target). A robot that does not see the goal
+(``NavConfig.goal_seen_by``) reads its tiles off ``static_map(..., show_goal=False)``: the
+goal's cell is FLOOR there, and AGENT while another robot waits on it.
 """
 
 from __future__ import annotations
@@ -27,15 +29,17 @@ class Tile(IntEnum):
 N_TILE_CLASSES = len(Tile)
 
 
-def static_map(layout: Layout, view: int) -> np.ndarray:
-    """Walls and goal as tile classes, int8, padded by ``view // 2`` WALL cells on each side."""
+def static_map(layout: Layout, view: int, show_goal: bool = True) -> np.ndarray:
+    """Walls and goal as tile classes, int8, padded by ``view // 2`` WALL cells on each
+    side; without ``show_goal`` the goal's cell is FLOOR."""
     pad = view // 2
     h, w = layout.shape
     tiles = np.full((h + 2 * pad, w + 2 * pad), Tile.WALL, dtype=np.int8)
     inner = np.where(layout.walls, Tile.WALL, Tile.FLOOR).astype(np.int8)
     tiles[pad : pad + h, pad : pad + w] = inner
-    gr, gc = layout.goal
-    tiles[gr + pad, gc + pad] = Tile.GOAL
+    if show_goal:
+        gr, gc = layout.goal
+        tiles[gr + pad, gc + pad] = Tile.GOAL
     return tiles
 
 
