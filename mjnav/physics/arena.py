@@ -128,6 +128,7 @@ class ArenaBuilder:
             size=[0.45 * cs, 0.45 * cs, 0.002],
             pos=[gx, gy, 0.002],
             material="goal",
+            group=K.GOAL_GROUP,
             contype=0,
             conaffinity=0,
         )

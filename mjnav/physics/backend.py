@@ -7,6 +7,13 @@ steers its wheels until every robot has settled (``mjnav.physics.drive.tick``, o
 compiled call per control tick for all robots); a robot that touches a wall or a
 robot on the way drives back to its own cell centre. The cells reported are where the
 robots physically are. Observations are rendered once everything has settled.
+
+A robot outside ``NavConfig.goal_seen_by`` renders its camera with the goal pad's geom
+group switched off (``Cameras.ego(..., goal=False)``), rather than having GOAL masked
+out of its segmented tiles: its sensor never sees the pad, so its ``image`` carries no
+goal either, and a robot waiting on the goal segments as AGENT over the bare floor,
+exactly the tile the grid gives (masking GOAL to FLOOR would erase that robot). The
+oracle perception and ``tiles_true`` read the same goal-less map.
 """
 
 from __future__ import annotations
@@ -97,7 +104,11 @@ class MujocoBackend:
             )
             self.world.forward()  # the cameras' poses from the varied mounts
         self.cameras = Cameras(self.world, self.nav.view * self.config.px_per_tile)
-        self._padded = static_map(layout, self.nav.view)
+        seen = static_map(layout, self.nav.view)
+        hidden = seen
+        if self.nav.goal_seen_by is not None:
+            hidden = static_map(layout, self.nav.view, show_goal=False)
+        self._maps = [seen if self.nav.sees_goal(i) else hidden for i in range(layout.n_agents)]
         w = self.world
         self._plan = np.zeros((w.n_robots, 7), np.int64)  # drive.begin's input
         data = w.data
@@ -166,7 +177,7 @@ class MujocoBackend:
 
     def true_tiles(self, positions: list[Cell]) -> list[np.ndarray]:
         view = self.nav.view
-        return [observe_tiles(self._padded, positions, i, view) for i in range(len(positions))]
+        return [observe_tiles(self._maps[i], positions, i, view) for i in range(len(positions))]
 
     def _perceive(self, positions: list[Cell]) -> list[np.ndarray]:
         """Each robot's tiles: segmented from its camera, or the ground truth (oracle)."""
@@ -176,7 +187,9 @@ class MujocoBackend:
             assert self.cameras is not None
             if self.config.camera_shake > 0:
                 self._shake_cameras()
-            self.last_images = [self.cameras.ego(i) for i in range(world.n_robots)]
+            self.last_images = [
+                self.cameras.ego(i, goal=self.nav.sees_goal(i)) for i in range(world.n_robots)
+            ]
             if self.config.pixel_noise > 0:
                 assert self._rng is not None
                 self.last_images = [

@@ -12,6 +12,7 @@ import os
 
 import numpy as np
 
+from mjnav.physics import constants as K
 from mjnav.physics.mj import mujoco
 from mjnav.physics.world import World
 
@@ -32,6 +33,13 @@ EGO_TESSELLATION = (1, 8, 4)
 SCENE_SPARE_GEOMS = 100
 
 
+def _without_goal() -> mujoco.MjvOption:
+    """Scene options of a camera that does not see the goal pad (``constants.GOAL_GROUP``)."""
+    option = mujoco.MjvOption()
+    option.geomgroup[K.GOAL_GROUP] = 0
+    return option
+
+
 class Cameras:
     """Renders images of ``world``; one renderer per image size, made on first use."""
 
@@ -41,6 +49,7 @@ class Cameras:
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
         self._pid = os.getpid()
         self.n_renders = 0
+        self._no_goal = _without_goal()
 
     def _renderer(self, height: int, width: int, coarse: bool = False) -> mujoco.Renderer:
         if self._pid != os.getpid():
@@ -69,16 +78,20 @@ class Cameras:
             self._renderers[key] = renderer
         return renderer
 
-    def _render(self, camera: int, height: int, width: int, coarse: bool = False) -> np.ndarray:
+    def _render(
+        self, camera: int, height: int, width: int, coarse: bool = False, goal: bool = True
+    ) -> np.ndarray:
         renderer = self._renderer(height, width, coarse)
-        renderer.update_scene(self.world.data, camera=camera)
+        option = None if goal else self._no_goal
+        renderer.update_scene(self.world.data, camera=camera, scene_option=option)
         self.n_renders += 1
         return renderer.render()
 
-    def ego(self, robot: int) -> np.ndarray:
-        """Robot ``robot``'s top-down view, uint8 (ego_size, ego_size, 3), north up."""
+    def ego(self, robot: int, goal: bool = True) -> np.ndarray:
+        """Robot ``robot``'s top-down view, uint8 (ego_size, ego_size, 3), north up;
+        without ``goal`` the goal pad is not drawn (the floor shows through)."""
         s = self.ego_size
-        return self._render(self.world.robots[robot].ego_camera, s, s, coarse=True)
+        return self._render(self.world.robots[robot].ego_camera, s, s, coarse=True, goal=goal)
 
     def fpv(self, robot: int, height: int = 120, width: int = 160) -> np.ndarray:
         """Robot ``robot``'s forward-looking first-person view."""

@@ -48,6 +48,9 @@ WHEEL_BASE = 0.22
 # -- arena ---------------------------------------------------------------------
 FLOOR_GEOM = "floor"
 GOAL_GEOM = "goal_pad"
+#: Geom group of the goal pad alone (MuJoCo renders groups 0-2 by default; the robots'
+#: casters are group 3): a camera hides the pad by switching this group off.
+GOAL_GROUP = 2
 WALL_GEOM_PREFIX = "wall_"
 OVERVIEW_CAMERA = "overview"
 ROBOT_MODEL_PREFIX = "robot_"
