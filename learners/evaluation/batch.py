@@ -321,13 +321,7 @@ def _decide(
 
 def _replace(obs: BatchObs, copies: list[int], fresh: BatchObs) -> None:
     """Put ``fresh``, the observations of ``copies``, into ``obs``."""
-    obs.tiles[copies] = fresh.tiles
-    if fresh.messages is not None:
-        assert obs.messages is not None
-        obs.messages[copies] = fresh.messages
-    if fresh.position is not None:
-        assert obs.position is not None
-        obs.position[copies] = fresh.position
+    obs.put(np.asarray(copies, dtype=np.int64), fresh)
 
 
 def evaluate_batch(

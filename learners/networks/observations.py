@@ -1,8 +1,8 @@
 """From the env's observation dicts (numpy) to the tensors the policy reads.
 
 One agent's observation is ``{"tiles": int8 (view, view), "messages": uint8 (N-1, bits),
-"position": int16 (2,)}`` (the last two only when the env has them, see
-``mjnav.envs.spaces``), plus an optional ``"arrived"`` bool the acting code adds from the
+"position": int16 (2,), "goal": int16 (2,)}`` (the last three only when the env has
+them, see ``mjnav.envs.spaces``), plus an optional ``"arrived"`` bool the acting code adds from the
 env's ``reached_goal`` (an agent knows it was paid for arriving) and an optional
 ``"last_move"`` int (the agent's previous move, -1 at the start of an episode), which
 the acting code keeps for policies with ``observe_last_move``. ``observation_tensors`` accepts one such dict, a dict of the same
@@ -22,6 +22,9 @@ from torch import Tensor
 from mjnav.world.graph import node_features
 from mjnav.world.maze import N_MOVES
 
+#: Width of ``ObservationBatch.goal``: the told flag and the scaled (row, col).
+GOAL_FEATURES = 3
+
 
 @dataclass(frozen=True)
 class ObservationBatch:
@@ -39,6 +42,9 @@ class ObservationBatch:
     """(B, n_agents) one-hot id of the agent (read by shared-parameter policies)."""
     last_move: Tensor | None = None
     """(B, 4) one-hot previous move (all zeros at the start of an episode), or None."""
+    goal: Tensor | None = None
+    """(B, 3) whether the agent was told the goal's cell (1.0 or 0.0), then that cell
+    scaled as ``position`` (zeros when not told), or None if the env tells no one."""
 
     def __len__(self) -> int:
         return self.features.shape[0]
@@ -67,7 +73,7 @@ def observation_tensors(
 
     Args:
         observations: see the module docstring.
-        size: the maze (H, W), needed only to scale ``position``.
+        size: the maze (H, W), needed only to scale ``position`` and ``goal``.
     """
     if isinstance(observations, Sequence):
         if not observations:
@@ -94,10 +100,13 @@ def observation_tensors(
         message_tensor = torch.from_numpy(messages.reshape(len(messages), -1).astype(np.float32))
     position_tensor = None
     if position is not None:
-        if size is None:
-            raise ValueError("observations carry 'position': pass the maze size to scale it")
-        scale = np.maximum(np.asarray(size, dtype=np.float32) - 1.0, 1.0)
-        position_tensor = torch.from_numpy(2.0 * position.astype(np.float32) / scale - 1.0)
+        position_tensor = torch.from_numpy(_scaled_cells(position, size, "position"))
+    goal = batched("goal")
+    goal_tensor = None
+    if goal is not None:
+        told = np.all(goal >= 0, axis=-1, keepdims=True)
+        cells = np.where(told, _scaled_cells(goal, size, "goal"), 0.0)
+        goal_tensor = torch.from_numpy(np.concatenate([told, cells], axis=-1).astype(np.float32))
     arrived = batched("arrived")
     arrived_tensor = None
     if arrived is not None:
@@ -114,5 +123,18 @@ def observation_tensors(
         eye = np.eye(N_MOVES + 1, N_MOVES, dtype=np.float32)  # row N_MOVES (index -1): zeros
         last_tensor = torch.from_numpy(eye[last])
     return ObservationBatch(
-        features, message_tensor, position_tensor, arrived_tensor, last_move=last_tensor
+        features,
+        message_tensor,
+        position_tensor,
+        arrived_tensor,
+        last_move=last_tensor,
+        goal=goal_tensor,
     )
+
+
+def _scaled_cells(cells: np.ndarray, size: tuple[int, int] | None, key: str) -> np.ndarray:
+    """float32 (row, col) cells scaled to [-1, 1] by the maze ``size``."""
+    if size is None:
+        raise ValueError(f"observations carry {key!r}: pass the maze size to scale it")
+    scale = np.maximum(np.asarray(size, dtype=np.float32) - 1.0, 1.0)
+    return 2.0 * cells.astype(np.float32) / scale - 1.0

@@ -5,6 +5,7 @@ Each agent owns one ``AgentPolicy`` (independent parameters, as in the paper)::
     ObservationBatch ─► perception: GraphEncoder (R-GCN → abstractor → R-GCN → readout,
                         see ``learners.networks.abstractors``) or FlatEncoder (MLP on the tiles)
                      ─► inputs = readout ⊕ arrived flag ⊕ received bits ⊕ position
+                                 ⊕ told flag and goal cell (with ``goal_known_by``)
                                  (⊕ agent id ⊕ previous move, when configured;
                                   normalised per feature with ``input_norm``)
                      ├► physical network:      torso ─► GRU ─► 4 move logits, V
@@ -50,7 +51,7 @@ from learners.networks.abstractors import ABSTRACTORS, AbstractedGraph, make_abs
 from learners.networks.gumbel import bit_table, gumbel_softmax_st, straight_through, symbols_to_bits
 from learners.networks.noise import Noise, categorical
 from learners.networks.normalization import RunningNorm
-from learners.networks.observations import N_MOVES, ObservationBatch
+from learners.networks.observations import GOAL_FEATURES, N_MOVES, ObservationBatch
 from learners.networks.random_masks import (
     MLP_EDGE_KEEP,
     MLP_NODE_KEEP,
@@ -86,6 +87,9 @@ class PolicyConfig:
     """Bits per message; 0 disables the message actor-critic."""
     observe_position: bool = False
     """Whether observations carry the agent's own position (fed to the torso)."""
+    goal_known_by: tuple[int, ...] = ()
+    """The env's robots told the goal's cell; when not empty every agent's torso reads a
+    told flag and the cell (``ObservationBatch.goal``), zeros for the robots not told."""
     hidden: int = 32
     """Width of every R-GCN layer."""
     encoder_layers: int = 8
@@ -214,6 +218,10 @@ class PolicyConfig:
     @property
     def has_channel(self) -> bool:
         return self.comm_bits > 0 and self.n_agents > 1
+
+    @property
+    def observes_goal(self) -> bool:
+        return len(self.goal_known_by) > 0
 
     @property
     def networks(self) -> int:
@@ -417,6 +425,8 @@ class AgentPolicy(nn.Module):
             inputs += (config.n_agents - 1) * config.comm_bits
         if config.observe_position:
             inputs += 2
+        if config.observes_goal:
+            inputs += GOAL_FEATURES
         if config.share_parameters:
             inputs += config.n_agents
         if config.observe_last_move:
@@ -461,6 +471,10 @@ class AgentPolicy(nn.Module):
             if obs.position is None:
                 raise ValueError("the policy observes position but the batch has none")
             parts.append(obs.position)
+        if self.config.observes_goal:
+            if obs.goal is None:
+                raise ValueError("the policy observes the goal's cell but the batch has none")
+            parts.append(obs.goal)
         if self.config.share_parameters:
             if obs.agent is None:
                 raise ValueError("a shared policy needs the agent id (ObservationBatch.agent)")

@@ -77,6 +77,8 @@ def team_inputs(
             agent_obs["messages"] = obs.messages[:, i]
         if obs.position is not None:
             agent_obs["position"] = obs.position[:, i]
+        if obs.goal is not None:
+            agent_obs["goal"] = obs.goal[:, i]
         if arrived is not None:
             agent_obs["arrived"] = arrived[:, i]
         if last_moves is not None:

@@ -39,7 +39,11 @@ POLICY_VERSION = 1
 POLICY_REQUIRED = ("config", "models", "counters")
 #: Config entries added after checkpoints were written, with the value every older run
 #: had in effect: a checkpoint without the entry is compared as if it held that value.
-ADDED_DEFAULTS: dict[str, Any] = {"policy.input_norm": False}
+ADDED_DEFAULTS: dict[str, Any] = {
+    "policy.input_norm": False,
+    "env.goal_known_by": [],
+    "policy.goal_known_by": [],
+}
 
 
 class CheckpointError(UserError, ValueError):
@@ -156,6 +160,8 @@ def check_compatible(
     diffs = []
     for key in COMPATIBLE_KEYS:
         old, new = get(saved, key), get(current, key)
+        old = ADDED_DEFAULTS.get(key) if old is None else old
+        new = ADDED_DEFAULTS.get(key) if new is None else new
         if isinstance(old, dict) and isinstance(new, dict):
             for k in sorted(set(old) | set(new)):
                 dotted = f"{key}.{k}"

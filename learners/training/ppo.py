@@ -82,6 +82,7 @@ def replay(
         np.concatenate([o.tiles for o in steps_obs]),
         None if steps_obs[0].messages is None else np.concatenate([o.messages for o in steps_obs]),
         None if steps_obs[0].position is None else np.concatenate([o.position for o in steps_obs]),
+        None if steps_obs[0].goal is None else np.concatenate([o.goal for o in steps_obs]),
     )
     batches = team_inputs(
         len(policies),
