@@ -25,6 +25,16 @@ from mjnav.world.config import NavConfig
         ),
         dict(n_agents=1, max_steps=30, density=0.25),
         dict(comm_bits=6, max_steps=20, size=9, density=0.1, goal_cells=[[1, 1], [7, 7]]),
+        dict(
+            n_agents=3,
+            comm_bits=2,
+            size=9,
+            view=5,
+            goal_seen_by=[2],
+            goal_known_by=[0, 2],
+            max_steps_factor=1.5,
+            reward_step=-0.02,
+        ),
     ],
 )
 def test_batch_matches_env_step_by_step(config):
@@ -44,6 +54,10 @@ def test_batch_matches_env_step_by_step(config):
                     assert np.array_equal(bobs.messages[b, i], eobs[b][a]["messages"])
                 if cfg.observe_position:
                     assert np.array_equal(bobs.position[b, i], eobs[b][a]["position"])
+                if cfg.observes_goal:
+                    assert np.array_equal(bobs.goal[b, i], eobs[b][a]["goal"])
+                else:
+                    assert bobs.goal is None and "goal" not in eobs[b][a]
         moves = rng.integers(0, 4, (len(seeds), n))
         msgs = rng.integers(0, 2, (len(seeds), n, bits)).astype(np.uint8) if bits else None
         out = world.step(moves, msgs)
@@ -62,7 +76,8 @@ def test_batch_matches_env_step_by_step(config):
             assert term["robot_0"] == out.terminated[b] and trunc["robot_0"] == out.truncated[b]
             if not env.agents:
                 k = list(out.done).index(b)
-                assert np.array_equal(out.final_obs.tiles[k, 0], obs["robot_0"]["tiles"])
+                for i, a in enumerate(env.possible_agents):
+                    assert np.array_equal(out.final_obs.tiles[k, i], obs[a]["tiles"])
                 obs, _ = env.reset()
                 ended += 1
             eobs[b] = obs

@@ -61,3 +61,46 @@ def test_comm_bits_are_bounded_by_the_named_limit():
     assert NavConfig(comm_bits=MAX_COMM_BITS).comm_bits == MAX_COMM_BITS
     with pytest.raises(ConfigError, match=f"comm_bits={MAX_COMM_BITS + 1}.*0..{MAX_COMM_BITS}"):
         NavConfig(comm_bits=MAX_COMM_BITS + 1)
+
+
+@pytest.mark.parametrize("key", ["goal_seen_by", "goal_known_by"])
+def test_robot_index_lists_are_checked(key):
+    cfg = NavConfig.from_dict({"n_agents": 3, key: [2, 0]})
+    assert getattr(cfg, key) == (2, 0)
+    assert NavConfig.from_dict(as_dict(cfg)) == cfg
+    assert getattr(NavConfig(n_agents=3, **{key: [1]}), key) == (1,)  # lists, from Python
+    with pytest.raises(
+        ConfigError, match=rf"{key}=\(3,\) is invalid: expected robot indices in 0..2"
+    ):
+        NavConfig(n_agents=3, **{key: (3,)})
+    with pytest.raises(ConfigError, match=rf"{key}=\(-1,\) is invalid: expected robot indices"):
+        NavConfig(**{key: (-1,)})
+    with pytest.raises(ConfigError, match=rf"{key}=\(1, 1\) is invalid: expected distinct"):
+        NavConfig(**{key: (1, 1)})
+    with pytest.raises(ConfigError, match=rf"{key}=\(True,\) is invalid: expected a list of robot"):
+        NavConfig(**{key: (True,)})
+    with pytest.raises(ConfigError, match=f"{key}=1 has the wrong type: expected a list"):
+        NavConfig.from_dict({key: 1})
+
+
+def test_the_defaults_show_and_tell_as_before():
+    cfg = NavConfig()
+    assert all(cfg.sees_goal(i) for i in range(cfg.n_agents)) and not cfg.observes_goal
+    assert cfg.horizon([3, 40]) == cfg.max_steps
+    cfg = NavConfig(n_agents=3, goal_seen_by=(), goal_known_by=(1,))
+    assert not any(cfg.sees_goal(i) for i in range(3)) and cfg.observes_goal
+
+
+def test_the_horizon_is_the_exact_ceiling_of_the_factor_times_the_farthest_path():
+    assert NavConfig(max_steps_factor=1.1).horizon([10, 4]) == 11  # 1.1 × 10 in floats: 11.000…2
+    assert NavConfig(max_steps_factor=1.5).horizon([3, 7]) == 11  # ceil(10.5)
+    assert NavConfig(max_steps_factor=2.0).horizon([7]) == 14
+    assert NavConfig(max_steps=12, max_steps_factor=2.0).horizon([7]) == 12  # capped
+    assert NavConfig(max_steps_factor=0.01).horizon([1]) == 1
+    for bad in (0.0, -1.0, float("inf")):
+        with pytest.raises(
+            ConfigError, match=f"max_steps_factor={bad} is invalid: expected a finite"
+        ):
+            NavConfig(max_steps_factor=bad)
+    with pytest.raises(ConfigError, match="max_steps_factor='2' has the wrong type"):
+        NavConfig.from_dict({"max_steps_factor": "2"})
