@@ -6,7 +6,7 @@ import pytest
 from mjnav.physics.backend import MujocoBackend
 from mjnav.physics.config import PhysicsConfig
 from mjnav.physics.mj import mujoco
-from mjnav.physics.perception import segment_tiles
+from mjnav.physics.perception import label_pixels, segment_tiles
 from mjnav.world.config import NavConfig
 from mjnav.world.maze import generate_layout
 from mjnav.world.tiles import Tile
@@ -199,3 +199,30 @@ def test_tiles_stay_right_under_light_variation_on_held_out_layouts():
         8, 0.25, steps=60, size=13, light_jitter=0.3, light_tint=0.15, light_tilt=0.4
     )
     assert stats.perception >= 0.999, stats.perception
+
+
+def test_a_camera_that_does_not_see_the_goal_renders_no_pad():
+    """goal_seen_by hides the pad from the other robots' cameras (its geom group), not
+    from the seen robot's or the overview; the images are the same elsewhere."""
+    layout = generate_layout((9, 9), 0.1, 2, np.random.default_rng(5))
+    view = 17  # every robot of a 9×9 maze sees all of it
+    shown = MujocoBackend(NavConfig(size=9, view=view), PhysicsConfig())
+    hidden = MujocoBackend(NavConfig(size=9, view=view, goal_seen_by=(1,)), PhysicsConfig())
+    starts = list(layout.starts)
+    images = []
+    for backend in (shown, hidden):
+        backend.reset(layout)
+        tiles, _ = backend.observe(starts)
+        images.append(backend.last_images)
+        assert [bool((t == Tile.GOAL).any()) for t in tiles] == [
+            backend.nav.sees_goal(i) for i in range(2)
+        ]
+    goal_pixels = [[int((label_pixels(im) == Tile.GOAL).sum()) for im in ims] for ims in images]
+    assert min(goal_pixels[0]) > 0 and goal_pixels[1][1] > 0 and goal_pixels[1][0] == 0
+    assert np.array_equal(images[0][1], images[1][1])
+    changed = np.any(images[0][0] != images[1][0], axis=-1)
+    assert 0 < changed.sum() <= (0.9 * hidden.config.px_per_tile + 1) ** 2  # the pad only
+    overview = (label_pixels(hidden.cameras.overview(96)) == Tile.GOAL).sum()
+    assert overview > 0
+    shown.close()
+    hidden.close()
