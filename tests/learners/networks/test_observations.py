@@ -59,3 +59,19 @@ def test_last_move_is_one_hot_and_none_is_zeros():
     assert batch.last_move.tolist() == [[0, 0, 1, 0], [0, 0, 0, 0], [1, 0, 0, 0]]
     with pytest.raises(ValueError, match="last_move holds \\[-1, 4\\]"):
         observation_tensors({"tiles": obs["tiles"][:2], "last_move": np.array([4, -1])})
+
+
+def test_the_goal_is_a_told_flag_and_the_scaled_cell_zeros_when_not_told():
+    env = mjnav.parallel_env(size=9, view=5, n_agents=3, goal_known_by=(1,))
+    obs, _ = env.reset(seed=2)
+    (gr, gc), scale = env.layout.goal, 8.0
+    batch = observation_tensors([obs[a] for a in env.possible_agents], size=(9, 9))
+    expected = [[0.0, 0.0, 0.0], [1.0, 2 * gr / scale - 1, 2 * gc / scale - 1], [0.0, 0.0, 0.0]]
+    assert np.allclose(batch.goal.numpy(), expected)
+    assert batch.position is None
+    assert observation_tensors(
+        obs["robot_0"] | {"goal": np.array([8, 0])}, (9, 9)
+    ).goal.tolist() == [[1.0, 1.0, -1.0]]
+    with pytest.raises(ValueError, match="'goal': pass the maze size"):
+        observation_tensors(obs["robot_1"])
+    assert observation_tensors({"tiles": obs["robot_0"]["tiles"]}).goal is None

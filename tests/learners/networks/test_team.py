@@ -153,3 +153,35 @@ def test_the_last_move_reaches_the_policy_and_collect_carries_it():
         expected = np.where(done[:, None], -1, rollout.moves[t - 1].numpy())
         assert np.array_equal(rollout.last_moves[t], expected)
     assert (rollout.last_moves[3][rollout.truncated[2]] == -1).all()  # max_steps 3 cut them
+
+
+def test_the_told_goal_reaches_the_policies_inputs_through_the_batch_env():
+    import dataclasses
+
+    from learners.training.config import TrainSpec
+
+    env_config = dataclasses.replace(ENV, goal_known_by=(0,))
+    spec = TrainSpec.build(env_config, {"hidden": 8, "encoder_layers": 2})
+    assert spec.policy.goal_known_by == (0,)
+    plain = make_policies(dataclasses.replace(spec.policy, goal_known_by=()))
+    policies = make_policies(spec.policy).eval()
+    set_greedy(policies, True)
+    first = policies[0].trunks[0].torso[0].in_features
+    assert first == plain[0].trunks[0].torso[0].in_features + 3  # told flag and cell
+    env = BatchGridWorld(env_config, num_envs=3)
+    obs = env.reset(0)
+    assert obs.goal[:, 0].tolist() == env.goals.tolist() and (obs.goal[:, 1] == -1).all()
+    hidden = [p.initial_state(3) for p in policies]
+    out = team_step(policies, obs, hidden, None, ENV.size)
+    moved = obs.goal.copy()
+    moved[:, 0] = (moved[:, 0] + 1) % 7 + 1  # another interior cell
+    other = team_step(policies, dataclasses.replace(obs, goal=moved), hidden, None, ENV.size)
+    assert not torch.allclose(out[0].move_logits, other[0].move_logits)
+    with torch.no_grad():
+        results = evaluate(
+            mjnav.parallel_env(config=env_config),
+            PolicyAgent(policies, [f"robot_{i}" for i in range(2)], ENV.size, greedy=True),
+            episodes=2,
+            seed=0,
+        )
+    assert results["team_success"].n == 2

@@ -30,10 +30,10 @@ def stepwise_replay(policies, rollout, copies, size):
     return [time_major([step[i] for step in steps]) for i in range(len(policies))]
 
 
-def small_spec(core: str, bits: int, shared: bool) -> TrainSpec:
+def small_spec(core: str, bits: int, shared: bool, **env) -> TrainSpec:
     return TrainSpec.build(
         # 6-step episodes in 8-step rollouts: episodes end and restart inside the replay
-        NavConfig(size=7, max_steps=6, comm_bits=bits),
+        NavConfig(size=7, max_steps=6, comm_bits=bits, **env),
         {
             "abstractor": "none",
             "encoder_layers": 2,
@@ -103,6 +103,25 @@ def test_the_batched_replay_gives_the_stepwise_outputs_loss_and_gradients(
     assert compared
     for name in compared:
         torch.testing.assert_close(batched_grads[name], stepwise_grads[name], rtol=1e-4, atol=1e-6)
+
+
+def test_the_batched_replay_carries_the_told_goal_cell():
+    spec = small_spec("gru", 3, False, goal_known_by=(1,), goal_seen_by=(0,))
+    local, rollout, _, _ = rollout_for(spec)
+    assert all(obs.goal is not None for obs in rollout.observations)
+    copies = np.array([0, 1, 4])
+    batched = ppo.replay(local, rollout, copies, spec.env.size)
+    stepwise = stepwise_replay(local, rollout, copies, spec.env.size)
+    for mine, theirs in zip(batched, stepwise, strict=True):
+        torch.testing.assert_close(mine.move_logits, theirs.move_logits)
+        torch.testing.assert_close(mine.message_logits, theirs.message_logits)
+    blind = [obs.take(np.arange(5)) for obs in rollout.observations]
+    for obs in blind:
+        obs.goal[:] = -1  # nobody told: robot 1's inputs change
+    rollout.observations[:] = blind
+    other = ppo.replay(local, rollout, copies, spec.env.size)
+    assert not torch.allclose(other[1].move_logits, batched[1].move_logits)
+    torch.testing.assert_close(other[0].move_logits, batched[0].move_logits)
 
 
 def test_a_replay_with_another_policy_gives_other_outputs():
