@@ -85,7 +85,7 @@ class BatchStep:
     terminated: np.ndarray
     """bool (B,): every agent arrived."""
     truncated: np.ndarray
-    """bool (B,): ``max_steps`` reached first."""
+    """bool (B,): the episode's horizon (``NavConfig.horizon``) reached first."""
     cells: np.ndarray
     """int (B, N, 2) cells after the step (before any reset)."""
     collisions: np.ndarray
@@ -123,6 +123,7 @@ class BatchGridWorld:
         self._padded_blind = np.zeros_like(self.padded) if self._blind.any() else None
         self._knows = np.zeros(n, dtype=bool)
         self._knows[list(config.goal_known_by)] = True
+        #: Steps after which each copy's episode truncates (``NavConfig.horizon``).
         self.horizon = np.full(num_envs, config.max_steps, dtype=np.int64)
         self.goals = np.zeros((num_envs, 2), dtype=np.int64)
         self.positions = np.zeros((num_envs, n, 2), dtype=np.int64)

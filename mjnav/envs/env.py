@@ -81,6 +81,8 @@ class CoopNavEnv(ParallelEnv):
         self._channel_rng: np.random.Generator | None = None
         self._backend_rng: np.random.Generator | None = None
         self.layout: Layout | None = None
+        self._horizon = config.max_steps
+        self._goal_obs: np.ndarray | None = None
         self._started = False
 
     # -- spaces ---------------------------------------------------------------
