@@ -1,6 +1,7 @@
 """EnvBatch (PettingZoo envs behind the batch interface) and A3C on the MuJoCo backend."""
 
 import numpy as np
+import pytest
 import torch
 
 from learners.networks.policy import make_policies
@@ -12,14 +13,19 @@ from mjnav.envs.vector import EnvBatch
 from mjnav.world.config import NavConfig
 
 
-def test_env_batch_matches_the_numpy_batch_step_by_step():
-    cfg = NavConfig(size=7, max_steps=15, comm_bits=2)
+@pytest.mark.parametrize(
+    "options",
+    [{}, {"goal_seen_by": (1,), "goal_known_by": (0,), "max_steps_factor": 1.5}],
+)
+def test_env_batch_matches_the_numpy_batch_step_by_step(options):
+    cfg = NavConfig(size=7, max_steps=15, comm_bits=2, **options)
     a, b = BatchGridWorld(cfg, 3), EnvBatch(cfg, 3, "grid", {})
     oa, ob = a.reset([5, 6, 7]), b.reset([5, 6, 7])
     rng = np.random.default_rng(0)
     ended = 0
     for _ in range(40):
         assert np.array_equal(oa.tiles, ob.tiles) and np.array_equal(oa.messages, ob.messages)
+        assert (oa.goal is None and ob.goal is None) or np.array_equal(oa.goal, ob.goal)
         moves = rng.integers(0, 4, (3, 2))
         bits = rng.integers(0, 2, (3, 2, 2)).astype(np.uint8)
         sa, sb = a.step(moves, bits), b.step(moves, bits)
