@@ -16,7 +16,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from learners.networks.noise import Noise, RowNoise, uniform, uniform_like
+from learners.networks.noise import Noise, uniform, uniform_like
 
 _TINY = 1e-10  # keeps log(u) and log(-log(u)) finite for u at the edges of [0, 1)
 _LOGIT_EPS = 1e-7  # the logistic noise is clamped to ±16 (u = 0 has probability 2^-24)
@@ -56,23 +56,12 @@ def logistic_relaxation(scores: Tensor, tau: float = 1.0, generator: Noise = Non
     """
     if not tau > 0:
         raise ValueError(f"tau={tau!r} is invalid: expected a positive temperature")
-    if not isinstance(generator, RowNoise) and _transposed(scores):
-        # An edge-major (batch, E) view of (E, batch) memory: the same draws in the same
-        # memory order on the contiguous tensor, where torch's uniform_ and logit take
-        # 1.6× and 2.3× less time than on the strided view. (A RowNoise draws by rows of
-        # the shape it is given, so it keeps the view.)
-        return logistic_relaxation(scores.t(), tau, generator).t()
     # Drawn in the memory order of ``scores`` (an edge-major view stays edge-major, so
     # what follows needs no copy); for a contiguous tensor this is torch.rand's draw.
     u = uniform_like(scores, generator)
     logistic = torch.logit(u, _LOGIT_EPS)  # log(u / (1 - u)), u clamped off 0 and 1
     noisy = scores + logistic
     return torch.sigmoid(noisy if tau == 1.0 else noisy / tau)
-
-
-def _transposed(x: Tensor) -> bool:
-    """Whether ``x`` is the transpose of a contiguous 2-d tensor (and not contiguous itself)."""
-    return x.dim() == 2 and not x.is_contiguous() and x.t().is_contiguous()
 
 
 def binary_gumbel_st(scores: Tensor, tau: float = 1.0, generator: Noise = None) -> Tensor:

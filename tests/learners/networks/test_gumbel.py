@@ -10,7 +10,6 @@ from learners.networks.gumbel import (
     bit_table,
     bits_to_symbols,
     gumbel_softmax_st,
-    logistic_relaxation,
     straight_through,
     symbols_to_bits,
 )
@@ -77,15 +76,3 @@ def test_bit_code_round_trips_every_symbol():
 def test_bit_table_rejects_bad_sizes(bits):
     with pytest.raises(ValueError, match="bits"):
         bit_table(bits)
-
-
-@pytest.mark.parametrize("tau", [1.0, 0.5])
-def test_an_edge_major_view_draws_the_same_relaxation_as_its_strided_layout(tau):
-    edge_major = torch.randn(37, 5)  # (E, batch) memory, as the fused scoring writes it
-    scores = edge_major.t()  # the (batch, E) view the abstractor samples
-    strided = torch.empty_like(scores).uniform_(generator=torch.Generator().manual_seed(3))
-    noisy = scores + torch.logit(strided, 1e-7)
-    expected = torch.sigmoid(noisy / tau)
-    got = logistic_relaxation(scores, tau, torch.Generator().manual_seed(3))
-    assert got.shape == scores.shape
-    assert torch.equal(got, expected)
