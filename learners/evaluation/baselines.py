@@ -8,7 +8,16 @@
   the nearest unseen cell through the free cells it knows. A move into an unseen cell
   that left it in place marks that cell blocked (a bump is all a robot with a 1×1 view
   learns of a wall, or of a robot there); with a view of 3 or more the cells around
-  it are always seen, so this never happens.
+  it are always seen, so this never happens. A robot whose observation carries a told
+  ``goal`` cell (``NavConfig.goal_known_by``) heads for that cell from the start, on a
+  shortest path through the cells it knows to be free and the cells it has not seen
+  (taken as free), replanned every step as walls come into view; a robot told nothing
+  behaves as above. It reads only what the env gives it, so a robot outside
+  ``goal_seen_by`` and not told the goal finds it only by stepping on it: with the
+  goal hidden from a listener, ``frontier`` is the team without a channel.
+- ``oracle_message``: ``frontier`` in which every robot is told the goal's cell (read
+  off the layout at reset): what a listener can make of a perfect speaker's message
+  with its own view, the ceiling of what a channel can carry for the goal.
 - ``oracle``: BFS on the full map (the upper bound; it reads the true layout).
 
 All of them send all-zero messages and draw from an explicit generator. Two robots
@@ -27,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from mjnav.envs.random_policy import random_move
+from mjnav.envs.spaces import NO_GOAL
 from mjnav.world.maze import MOVES, N_MOVES, Cell, Layout, distance_map
 from mjnav.world.tiles import Tile
 
@@ -119,6 +129,11 @@ class FrontierPolicy(BaselinePolicy):
             memory[tried[1]] = Tile.WALL
         passable = (memory == Tile.FLOOR) | (memory == Tile.GOAL)
         passable[cell] = True
+        told = self.told_goal(obs)
+        if told is not None and told != cell:
+            move = self._towards(memory, passable, cell, told)
+            if move is not None:
+                return move
         if (memory == Tile.GOAL).any():
             target = lambda c: memory[c] == Tile.GOAL  # noqa: E731
         else:
@@ -128,6 +143,23 @@ class FrontierPolicy(BaselinePolicy):
             target = lambda c: memory[c] == UNKNOWN  # noqa: E731
         move = first_move(passable, cell, target, self.rng)
         return random_move(self.rng) if move is None else move
+
+    def told_goal(self, obs: dict[str, np.ndarray]) -> Cell | None:
+        """The goal's cell the robot was told (its ``goal`` entry), or None."""
+        goal = obs.get("goal")
+        if goal is None or (np.asarray(goal) == NO_GOAL).any():
+            return None
+        return int(goal[0]), int(goal[1])
+
+    def _towards(
+        self, memory: np.ndarray, passable: np.ndarray, cell: Cell, goal: Cell
+    ) -> int | None:
+        """First move to ``goal`` through known free and unseen cells; None if walled off."""
+        if not _inside(memory, goal):
+            raise ValueError(f"told goal {goal} is outside the {memory.shape} maze")
+        open_cells = passable | (memory == UNKNOWN)
+        open_cells[goal] = True  # a robot waiting there reads as floor in memory
+        return first_move(open_cells, cell, lambda c: c == goal, self.rng)
 
     @staticmethod
     def _remember(memory: np.ndarray, tiles: np.ndarray, cell: Cell) -> None:
@@ -141,6 +173,19 @@ class FrontierPolicy(BaselinePolicy):
         # Robots move on: remember the floor under them (the goal is shown over robots).
         seen[(seen == Tile.AGENT) | (seen == Tile.SELF)] = Tile.FLOOR
         memory[rs:re, cs:ce] = seen
+
+
+class OracleMessagePolicy(FrontierPolicy):
+    """``frontier`` with every robot told the goal's cell, whatever its observation says."""
+
+    name = "oracle_message"
+
+    def reset(self, layout: Layout, infos: dict[str, dict[str, Any]]) -> None:
+        super().reset(layout, infos)
+        self.goal: Cell = layout.goal
+
+    def told_goal(self, obs: dict[str, np.ndarray]) -> Cell | None:
+        return self.goal
 
 
 class OraclePolicy(BaselinePolicy):
@@ -199,7 +244,8 @@ def first_move(
 
 
 BASELINES: dict[str, type[BaselinePolicy]] = {
-    cls.name: cls for cls in (RandomPolicy, GreedyViewPolicy, FrontierPolicy, OraclePolicy)
+    cls.name: cls
+    for cls in (RandomPolicy, GreedyViewPolicy, FrontierPolicy, OracleMessagePolicy, OraclePolicy)
 }
 
 

@@ -1,5 +1,6 @@
 """Baselines, the evaluation metrics and ``mjnav eval --policy``."""
 
+import hashlib
 import json
 
 import numpy as np
@@ -78,3 +79,102 @@ def test_eval_command_user_errors_exit_2(capsys):
     assert main(["eval", "--policy", "random", "--density", "1.5"]) == 2
     err = capsys.readouterr().err
     assert "density=1.5 is invalid" in err and "Traceback" not in err
+
+
+def play(policy, seeds, **config):
+    """Per episode, each robot's (path length, shortest path, reached) under ``policy``."""
+    env = mjnav.parallel_env(**config)
+    pol = make_baseline(policy, env.possible_agents, env.config.comm_bits, np.random.default_rng(0))
+    rows = []
+    for seed in seeds:
+        obs, infos = env.reset(seed=seed)
+        pol.reset(env.layout, infos)
+        while env.agents:
+            obs, _, _, _, infos = env.step(pol.act(obs, infos))
+        rows.append(
+            [(i["path_length"], i["shortest_path"], i["reached_goal"]) for i in infos.values()]
+        )
+    return rows
+
+
+def test_oracle_message_tells_every_robot_the_true_goal_cell():
+    env = mjnav.parallel_env(size=11, density=0.15, n_agents=3, goal_seen_by=[0], goal_known_by=[0])
+    oracle = make_baseline("oracle_message", env.possible_agents, 0, np.random.default_rng(0))
+    frontier = make_baseline("frontier", env.possible_agents, 0, np.random.default_rng(0))
+    for seed in range(5):
+        obs, infos = env.reset(seed=seed)
+        oracle.reset(env.layout, infos)
+        goal = tuple(int(x) for x in env.layout.goal)
+        assert [oracle.told_goal(obs[a]) for a in env.possible_agents] == [goal] * 3
+        # frontier reads the env's goal entry: only robot 0 is told
+        assert [frontier.told_goal(obs[a]) for a in env.possible_agents] == [goal, None, None]
+
+
+def test_oracle_message_reaches_a_goal_no_robot_sees():
+    config = dict(size=11, density=0.15, view=3, max_steps=60, goal_seen_by=[])
+    told, blind = (metrics(p, episodes=20, **config) for p in ("oracle_message", "frontier"))
+    assert told["team_success"].mean == 1.0
+    assert blind["team_success"].mean < 0.8  # it finds the goal only by stepping on it
+
+
+def test_frontier_heads_for_a_told_goal():
+    # One robot in an open room: told the goal, it walks a shortest path (unseen cells
+    # planned as free); told nothing, it explores until the goal comes into view.
+    config = dict(size=9, density=0.0, n_agents=1, view=3, max_steps=100)
+    seeds = range(20)
+    told = play("frontier", seeds, goal_known_by=[0], **config)
+    for [(taken, shortest, reached)] in told:
+        assert reached and taken <= shortest + 1
+    untold = play("frontier", seeds, **config)
+    assert all(reached for [(_, _, reached)] in untold)
+    assert np.mean([t for [(t, _, _)] in untold]) > np.mean([t for [(t, _, _)] in told]) + 1
+
+
+def test_frontier_heads_for_a_told_goal_through_clutter():
+    config = dict(size=11, density=0.15, n_agents=1, view=3, max_steps=200, goal_known_by=[0])
+    told = play("frontier", range(20), **config)
+    assert all(reached for [(_, _, reached)] in told)
+    taken, shortest = (np.mean([row[0][k] for row in told]) for k in (0, 1))
+    assert taken <= 1.5 * shortest  # replanning around walls seen late costs little
+
+
+def frontier_moves(episodes=4, **config):
+    """A digest of every move the frontier team takes in ``episodes`` seeded episodes."""
+    env = mjnav.parallel_env(**config)
+    pol = make_baseline(
+        "frontier", env.possible_agents, env.config.comm_bits, np.random.default_rng(0)
+    )
+    moves = []
+    for k in range(episodes):
+        obs, infos = env.reset(seed=k)
+        pol.reset(env.layout, infos)
+        while env.agents:
+            actions = pol.act(obs, infos)
+            moves.extend(actions[a]["move"] for a in env.possible_agents)
+            obs, _, _, _, infos = env.step(actions)
+    return hashlib.sha256(bytes(moves)).hexdigest()[:16], len(moves)
+
+
+@pytest.mark.parametrize(
+    ("config", "digest"),
+    [
+        (dict(size=15, density=0.15, view=7, max_steps=200), ("261dcaf251a6544d", 218)),
+        (dict(size=9, density=0.15, view=1, max_steps=100), ("a825bb15506cfde9", 318)),
+        (
+            dict(
+                size=15,
+                density=0.15,
+                view=7,
+                max_steps=200,
+                goal_seen_by=[0],
+                comm_bits=6,
+                observe_position=True,
+            ),
+            ("ba3086ae9f9766c5", 934),
+        ),
+    ],
+)
+def test_frontier_told_nothing_moves_as_before(config, digest):
+    # Recorded with the frontier planner before it read a told goal: a robot told
+    # nothing must take the same moves, so the baseline figures in results/ stand.
+    assert frontier_moves(**config) == digest
