@@ -32,6 +32,8 @@ def test_every_scenario_file_parses_and_validates():
         "paper_fig4_relations",
         "paper_fig5_comm",
         "sim2grid",
+        "comm_goal",
+        "comm_goal_3",
     } <= names
     for path in files:
         scenario = load_scenario(path)
@@ -756,3 +758,19 @@ def test_a_kept_run_finds_the_kept_runs_of_the_scenario_it_reuses(tmp_path):
     assert beside(live, "fig2/mlp") == tmp_path / "runs" / "fig2" / "mlp"
     (out.parent / "fig2" / "mlp").mkdir(parents=True)
     assert beside(out, "fig2/mlp") == out.parent / "fig2" / "mlp"
+
+
+@pytest.mark.parametrize(("name", "robots"), [("comm_goal", 2), ("comm_goal_3", 3)])
+def test_comm_track_scenarios_hide_the_goal_from_the_listeners(name, robots):
+    scenario = load_scenario(name)
+    assert [v.name for v in scenario.variants] == ["bits_0", "bits_6", "oracle_message"]
+    maze = next(e for e in scenario.evals if e.name == "maze")
+    assert maze.episodes == 1000
+    assert maze.baselines == ("random", "greedy", "frontier", "oracle_message", "oracle")
+    envs = {v.name: scenario.eval_env(v, maze) for v in scenario.variants}
+    assert [envs[v].comm_bits for v in envs] == [0, 6, 0]
+    for env in envs.values():
+        assert env.n_agents == robots and env.goal_seen_by == (0,) and env.observe_position
+        assert env.max_steps_factor is not None
+    assert envs["bits_0"].goal_known_by == envs["bits_6"].goal_known_by == (0,)
+    assert envs["oracle_message"].goal_known_by == tuple(range(robots))
