@@ -108,6 +108,12 @@ mjnav run comm_control_corners --seeds 1 --set policy.input_norm=true --set trai
   --set train.total_steps=8000000 --set train.eval_every=1000000 \
   --set 'scenario.description="comm_control_corners_signalling on 8M decision steps a run (train.total_steps = 8000000): seed 0."' \
   --eval-workers 2 --quiet --out runs/comm_control_corners_signalling_8m && copy comm_control_corners_signalling_8m comm_control_corners_signalling_8m
+# The communication track: only robot 0 sees and is told the goal; 0 vs 6 bits beside a
+# listener told the goal, 5 seeds x 30 minutes a run. Its horizon (max_steps_factor) is
+# calibrated with the planner references, training nothing (results/comm_track/calibration.md):
+#   python results/comm_track/calibrate.py comm_goal --factors 2 3 4 6
+mjnav run comm_goal --eval-workers 2 --quiet && copy comm_goal comm_goal
+mjnav run comm_goal_3 --eval-workers 2 --quiet && copy comm_goal_3 comm_goal_3
 # How far 2M is from the plateau: Fig. 2's none at 4M and 8M steps, flat at 4M / 8M / 16M,
 # mlp at 4M (seed 0; training 1,244 + 2,413 s for none, 324 + 491 + 945 s for flat).
 mjnav run paper_budget --eval-workers 2 --quiet && copy paper_budget paper_budget
