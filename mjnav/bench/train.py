@@ -185,6 +185,11 @@ def main(argv: list[str] | None = None) -> None:
     if not chosen:
         names = "; ".join(case.name for case in cases())
         parser.error(f"--only {args.only!r} matches no case; the cases are: {names}")
+    for case in chosen:  # a batch the case's trainer refuses, before anything trains
+        try:
+            TrainSpec.build(NavConfig.from_dict(case.env), case.policy, case.train)
+        except ValueError as exc:
+            parser.error(f"{case.name}: {exc}")
     threads = torch.get_num_threads()
     where = args.backend + (f" ({args.preset} preset)" if args.preset else "")
     print(

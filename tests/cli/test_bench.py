@@ -114,6 +114,12 @@ def test_train_benchmark_rejects_a_batch_override_below_one_in_one_line(capsys):
         err = capsys.readouterr().err
         assert f"{flag} 0 is invalid: expected a positive integer" in err
         assert "Traceback" not in err
+    # PPO splits the copies into 4 minibatches: 2 copies are refused before training
+    with pytest.raises(SystemExit) as info:
+        main(["bench", "train", "--only", "quickstart", "--copies", "2"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert "quickstart policy (9×9), ppo:" in err and "Traceback" not in err
 
 
 def test_ceiling_counts_every_product_of_a_shared_graph_layer():
