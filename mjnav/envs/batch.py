@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjnav.envs.spaces import NO_GOAL
+from mjnav.envs.spaces import goal_observations
 from mjnav.world import channel
 from mjnav.world.config import NavConfig
 from mjnav.world.maze import N_MOVES, generate_layout
@@ -121,8 +121,6 @@ class BatchGridWorld:
         # Robots outside goal_seen_by read their tiles off maps without the goal.
         self._blind = np.array([not config.sees_goal(i) for i in range(n)], dtype=bool)
         self._padded_blind = np.zeros_like(self.padded) if self._blind.any() else None
-        self._knows = np.zeros(n, dtype=bool)
-        self._knows[list(config.goal_known_by)] = True
         #: Steps after which each copy's episode truncates (``NavConfig.horizon``).
         self.horizon = np.full(num_envs, config.max_steps, dtype=np.int64)
         self.goals = np.zeros((num_envs, 2), dtype=np.int64)
@@ -288,10 +286,7 @@ class BatchGridWorld:
             tiles[:, self._blind] = blind[:, self._blind]
         messages = self.received[sel].copy() if cfg.has_channel else None
         position = positions.astype(np.int16) if cfg.observe_position else None
-        goal = None
-        if cfg.observes_goal:
-            cells = np.broadcast_to(self.goals[sel][:, None, :], positions.shape)
-            goal = np.where(self._knows[:, None], cells, NO_GOAL).astype(np.int16)
+        goal = goal_observations(cfg, self.goals[sel]) if cfg.observes_goal else None
         return BatchObs(tiles, messages, position, goal)
 
 

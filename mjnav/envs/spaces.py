@@ -59,10 +59,12 @@ def observation_space(
 _INTEGER_TYPES = (int, np.integer)
 
 
-def goal_observations(config: NavConfig, goal: tuple[int, int]) -> np.ndarray:
-    """int16 (N, 2): each robot's ``goal`` entry (the cell, or ``NO_GOAL`` if not told)."""
-    out = np.full((config.n_agents, 2), NO_GOAL, dtype=np.int16)
-    out[list(config.goal_known_by)] = goal
+def goal_observations(config: NavConfig, goal: tuple[int, int] | np.ndarray) -> np.ndarray:
+    """int16 (..., N, 2): each robot's ``goal`` entry (the cell, or ``NO_GOAL`` if not
+    told) for goal cells (..., 2), e.g. one episode's (2,) or a batch's (B, 2)."""
+    cells = np.asarray(goal)
+    out = np.full((*cells.shape[:-1], config.n_agents, 2), NO_GOAL, dtype=np.int16)
+    out[..., list(config.goal_known_by), :] = cells[..., None, :]
     return out
 
 
